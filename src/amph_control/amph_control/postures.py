@@ -1,0 +1,124 @@
+"""Grasp postures: the YAML table of six motor targets and a speed per grasp (and open).
+
+Plain Python, no rclpy. The table ships as share/amph_control/config/postures.yaml; the
+simulator's grasp trials and the hand controller both read it through load_postures().
+"""
+
+from dataclasses import dataclass
+import math
+import os
+
+import yaml
+
+from amph_common import GRASPS
+
+#: Motor order of every target vector, setpoint and motor state.
+MOTOR_NAMES = ('thumb_flex', 'index_flex', 'middle_flex', 'ring_flex', 'little_flex',
+               'thumb_rotation')
+OPEN = 'open'
+
+
+class PostureError(ValueError):
+    """The posture table is missing, malformed or out of limits (one-line message)."""
+
+
+@dataclass(frozen=True)
+class Posture:
+    """Six motor targets (rad, MOTOR_NAMES order) and the ramp speed (rad/s)."""
+
+    name: str
+    targets: tuple
+    speed: float
+
+
+class PostureTable:
+    """The validated table: every grasp and `open` present, targets within limits."""
+
+    def __init__(self, postures, limits):
+        self.postures = dict(postures)
+        self.limits = dict(limits)
+
+    def __getitem__(self, name):
+        key = str(name).strip().lower()
+        if key not in self.postures:
+            raise KeyError(f'unknown posture {name!r}; valid: {", ".join(self.postures)}')
+        return self.postures[key]
+
+    def __contains__(self, name):
+        return str(name).strip().lower() in self.postures
+
+    def names(self):
+        return tuple(self.postures)
+
+    def clamp(self, targets):
+        """Clamp a target vector to the motor limits (NaN raises ValueError)."""
+        out = []
+        for motor, value in zip(MOTOR_NAMES, targets):
+            if not math.isfinite(value):
+                raise ValueError(f'target for {motor} is not finite: {value!r}')
+            low, high = self.limits[motor]
+            out.append(min(high, max(low, float(value))))
+        return tuple(out)
+
+
+def default_path():
+    """Path of the installed table (share/amph_control/config), or the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = os.path.join(get_package_share_directory('amph_control'), 'config',
+                            'postures.yaml')
+        if os.path.exists(path):
+            return path
+    except Exception:  # not installed through colcon: fall back to the source tree
+        pass
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        'config', 'postures.yaml')
+
+
+def load_postures(path=None):
+    """Load and validate the posture table; PostureError with a one-line reason."""
+    path = path or default_path()
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except OSError as exc:
+        raise PostureError(f'cannot read posture table {path}: {exc.strerror}') from exc
+    except yaml.YAMLError as exc:
+        raise PostureError(f'posture table {path} is not valid YAML: {exc}') from exc
+    return parse_postures(data, source=path)
+
+
+def parse_postures(data, source='<table>'):
+    """Validate a posture table already parsed from YAML."""
+    if not isinstance(data, dict):
+        raise PostureError(f'{source}: expected a mapping with motors, limits, postures')
+    if tuple(data.get('motors', ())) != MOTOR_NAMES:
+        raise PostureError(f'{source}: motors must be {list(MOTOR_NAMES)}')
+    limits = {}
+    for motor in MOTOR_NAMES:
+        pair = (data.get('limits') or {}).get(motor)
+        if (not isinstance(pair, (list, tuple)) or len(pair) != 2
+                or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in pair)
+                or pair[0] >= pair[1]):
+            raise PostureError(f'{source}: limits.{motor} must be [low, high] with low < high')
+        limits[motor] = (float(pair[0]), float(pair[1]))
+    postures = {}
+    raw = data.get('postures') or {}
+    for name in (OPEN,) + GRASPS:
+        if name not in raw:
+            raise PostureError(f'{source}: posture {name!r} is missing')
+    for name, entry in raw.items():
+        targets = (entry or {}).get('targets')
+        speed = (entry or {}).get('speed')
+        if not isinstance(targets, (list, tuple)) or len(targets) != len(MOTOR_NAMES):
+            raise PostureError(f'{source}: {name}.targets must list {len(MOTOR_NAMES)} values')
+        for motor, value in zip(MOTOR_NAMES, targets):
+            low, high = limits[motor]
+            if not isinstance(value, (int, float)) or not (low <= value <= high):
+                raise PostureError(f'{source}: {name}.{motor} = {value!r} is outside '
+                                   f'[{low}, {high}]')
+        if not isinstance(speed, (int, float)) or not (math.isfinite(speed) and speed > 0):
+            raise PostureError(f'{source}: {name}.speed must be a number > 0')
+        postures[str(name).lower()] = Posture(str(name).lower(),
+                                              tuple(float(v) for v in targets), float(speed))
+    return PostureTable(postures, limits)

@@ -1,0 +1,24 @@
+# Grasp postures of the tendon-driven hand: six motor targets per posture and a speed.
+#
+# Motors, in order: the five flexor tendon motors (thumb, index, middle, ring, little)
+# and the thumb rotation (opposition) motor. Targets are motor output-shaft angles in
+# radians: 0 = tendon slack / fingers extended by their springs; larger = more tendon
+# wound on the spool = more flexion. Thumb rotation: 0 = thumb beside the index (lateral),
+# larger = rotated into opposition.
+# speed: how fast setpoints ramp towards the targets, in rad/s of motor angle.
+motors: [thumb_flex, index_flex, middle_flex, ring_flex, little_flex, thumb_rotation]
+limits:
+  thumb_flex:     [0.0, 7.0]
+  index_flex:     [0.0, 7.0]
+  middle_flex:    [0.0, 7.0]
+  ring_flex:      [0.0, 7.0]
+  little_flex:    [0.0, 7.0]
+  thumb_rotation: [0.0, 1.6]
+postures:
+  open:        {targets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], speed: 12.0}
+  cylindrical: {targets: [4.5, 6.0, 6.0, 6.0, 6.0, 1.2], speed: 8.0}
+  spherical:   {targets: [4.5, 5.5, 5.5, 5.5, 5.5, 1.4], speed: 8.0}
+  hook:        {targets: [0.0, 5.0, 5.0, 5.0, 5.0, 0.0], speed: 8.0}
+  lateral:     {targets: [4.0, 6.5, 6.5, 6.5, 6.5, 0.0], speed: 8.0}
+  pinch:       {targets: [4.0, 4.5, 0.0, 0.0, 0.0, 1.5], speed: 6.0}
+  tripod:      {targets: [4.0, 4.5, 4.5, 0.0, 0.0, 1.5], speed: 6.0}

@@ -1,0 +1,45 @@
+"""Build script of amph_control (ament_python)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'amph_control'
+
+
+def tree(folder):
+    """Return data_files entries installing every file under `folder` into share/."""
+    entries = []
+    for root, _dirs, files in os.walk(folder):
+        if files:
+            entries.append((os.path.join('share', package_name, root),
+                            [os.path.join(root, f) for f in files]))
+    return entries
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    include_package_data=True,
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*')),
+    ] + tree('data') + tree('launch'),
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='AMPH developers',
+    maintainer_email='amph@example.com',
+    description='Hand controller (state machine, grasp postures), motor driver for the real tendon-driven hand (gpiozero, PID), operator touchscreen GUI and bring-up.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'hand_controller = amph_control.hand_controller_node:main',
+            'motor_driver = amph_control.motor_driver_node:main',
+            'gui = amph_control.gui_node:main',
+            'bringup = amph_control.bringup:main',
+        ],
+    },
+)
