@@ -32,7 +32,9 @@ setup(
     zip_safe=True,
     maintainer='AMPH developers',
     maintainer_email='amph@example.com',
-    description='Hand controller (state machine, grasp postures), motor driver for the real tendon-driven hand (gpiozero, PID), operator touchscreen GUI and bring-up.',
+    description=('Hand controller (state machine, grasp postures), motor driver for the '
+                 'real tendon-driven hand (gpiozero, PID), operator touchscreen GUI and '
+                 'bring-up.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -32,7 +32,8 @@ setup(
     zip_safe=True,
     maintainer='AMPH developers',
     maintainer_email='amph@example.com',
-    description='Grammar and lexicon, CYK parser, Distributed Correspondence Graph grounding, NLU node, pocketsphinx speech node and tools.',
+    description=('Grammar and lexicon, CYK parser, Distributed Correspondence Graph '
+                 'grounding, NLU node, pocketsphinx speech node and tools.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

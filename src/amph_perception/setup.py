@@ -32,7 +32,9 @@ setup(
     zip_safe=True,
     maintainer='AMPH developers',
     maintainer_email='amph@example.com',
-    description='Palm camera, neural grasp classifier, labelled examples and dataset, trainer and retraining service, EMG sources, features and gesture classifier.',
+    description=('Palm camera, neural grasp classifier, labelled examples and dataset, '
+                 'trainer and retraining service, EMG sources, features and gesture '
+                 'classifier.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -32,7 +32,8 @@ setup(
     zip_safe=True,
     maintainer='AMPH developers',
     maintainer_email='amph@example.com',
-    description='PyBullet simulation of the tendon-driven hand with a palm camera and YCB objects: simulator node, grasp trials and dataset rendering.',
+    description=('PyBullet simulation of the tendon-driven hand with a palm camera and '
+                 'YCB objects: simulator node, grasp trials and dataset rendering.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

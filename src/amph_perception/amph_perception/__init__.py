@@ -1,1 +1,6 @@
-"""amph_perception: Palm camera, neural grasp classifier, labelled examples and dataset, trainer and retraining service, EMG sources, features and gesture classifier."""
+"""
+amph_perception.
+
+Palm camera, neural grasp classifier, labelled examples and dataset, trainer and retraining
+service, EMG sources, features and gesture classifier.
+"""
