@@ -1,0 +1,64 @@
+# The whole AMPH system: one list of nodes and their parameters, read by both the bring-up
+# tool (`ros2 run amph_control bringup`, for the PyPI ROS 2 without `ros2 launch`) and the
+# launch file (launch/amph.launch.py, for apt-installed ROS 2), so the two cannot drift.
+#
+# Each node: package, executable, name (the ROS node name), modes it runs in (sim, real),
+# params (files in <package>/config/, resolved in the package's share directory) and
+# parameters (inline overrides, optionally per mode), optional: true (only with --gui etc.).
+nodes:
+  - name: simulator
+    package: amph_sim
+    executable: simulator
+    modes: [sim]
+  - name: motor_driver
+    package: amph_control
+    executable: motor_driver
+    modes: [real]
+  - name: camera
+    package: amph_perception
+    executable: camera_node
+    modes: [real]
+  - name: classifier
+    package: amph_perception
+    executable: classifier_node
+    modes: [sim, real]
+  - name: example_collector
+    package: amph_perception
+    executable: example_collector
+    modes: [sim, real]
+  - name: dataset_recorder
+    package: amph_perception
+    executable: dataset_recorder
+    modes: [sim, real]
+  - name: trainer
+    package: amph_perception
+    executable: trainer_node
+    modes: [sim, real]
+  - name: emg_source
+    package: amph_perception
+    executable: emg_source
+    modes: [sim, real]
+    parameters:
+      sim: {source: replay}
+      real: {source: myo}
+  - name: gesture
+    package: amph_perception
+    executable: gesture_node
+    modes: [sim, real]
+  - name: speech
+    package: amph_language
+    executable: speech_node
+    modes: [sim, real]
+  - name: nlu
+    package: amph_language
+    executable: nlu_node
+    modes: [sim, real]
+  - name: hand_controller
+    package: amph_control
+    executable: hand_controller
+    modes: [sim, real]
+  - name: gui
+    package: amph_control
+    executable: gui
+    modes: [sim, real]
+    optional: true
