@@ -8,6 +8,15 @@ VENV=$TOP/.venv
 PYTHON=${PYTHON:-python3.11}
 command -v "$PYTHON" >/dev/null || PYTHON=python3
 say() { printf '[setup] %s\n' "$*"; }
+# pip, quiet, without the machine's notes about absent local index folders.
+pipq() {
+  local log rc=0
+  log=$(mktemp)
+  "$VENV/bin/python" -m pip --quiet --disable-pip-version-check "$@" >"$log" 2>&1 || rc=$?
+  grep -v "^WARNING: Location" "$log" || true
+  rm -f "$log"
+  return "$rc"
+}
 t0=$(date +%s)
 
 # 1. Debian packages: espeak-ng (speech synthesis for tests), liburdfdom-tools (check_urdf).
@@ -40,15 +49,12 @@ want=$({ cat requirements.txt requirements-ros.txt tools/ros2cli/pyproject.toml 
        | sha256sum | cut -c1-16)-$ROS_MODE
 if [ "$(cat "$VENV/.amph-requirements" 2>/dev/null)" != "$want" ]; then
   say "installing Python packages (pinned in requirements*.txt)"
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip 2>/dev/null || true
-  if [ "$ROS_MODE" = wheels ]; then
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements-ros.txt
-  fi
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements.txt
+  if [ "$ROS_MODE" = wheels ]; then pipq install -r requirements-ros.txt; fi
+  pipq install -r requirements.txt
   # The ros2 command (ros2cli's syntax) only where no other ros2 is on PATH.
   other_ros2=$(PATH=$(echo "$PATH" | tr ':' '\n' | grep -v "^$VENV/bin$" | paste -sd:) command -v ros2 || true)
   if [ -z "$other_ros2" ] && [ -f tools/ros2cli/pyproject.toml ]; then
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps -e tools/ros2cli
+    pipq install --no-deps -e tools/ros2cli
   fi
   echo "$want" > "$VENV/.amph-requirements"
 fi
