@@ -1,0 +1,21 @@
+# Pin map of the real hand's motor driver: BCM GPIO numbers (or gpiozero pin names).
+#
+# Per motor one L293D channel and one quadrature encoder:
+#   forward, backward: the L293D inputs (1A/2A, 3A/4A) of the channel
+#   enable:            the L293D enable pin (EN1,2 / EN3,4) driven with PWM, or null when EN is
+#                      tied to 5 V and the PWM is put on the forward/backward pins instead
+#   encoder_a/_b:      the encoder's A and B outputs
+#   invert_encoder:    true if the count falls while the motor winds the tendon in
+#   invert_motor:      true if "forward" unwinds the tendon (swap in software, not with a soldering iron)
+#
+# Six motors with a PWM enable pin each need 30 GPIOs; a Raspberry Pi has 28 (BCM 0-27), so
+# this default map ties every EN to 5 V and PWMs the inputs: 24 pins, leaving BCM 2/3 (I2C)
+# free. The UART pins 14/15 are used: disable the serial console (raspi-config). To use the
+# enable wiring (e.g. with fewer motors per Pi or a second Pi), give `enable: <pin>`.
+motors:
+  thumb_flex:     {forward: 4,  backward: 17, enable: null, encoder_a: 27, encoder_b: 22}
+  index_flex:     {forward: 5,  backward: 6,  enable: null, encoder_a: 13, encoder_b: 19}
+  middle_flex:    {forward: 12, backward: 16, enable: null, encoder_a: 20, encoder_b: 21}
+  ring_flex:      {forward: 23, backward: 24, enable: null, encoder_a: 25, encoder_b: 8}
+  little_flex:    {forward: 7,  backward: 9,  enable: null, encoder_a: 10, encoder_b: 11}
+  thumb_rotation: {forward: 14, backward: 15, enable: null, encoder_a: 18, encoder_b: 26}
