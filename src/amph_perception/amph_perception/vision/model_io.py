@@ -1,0 +1,144 @@
+"""Grasp models as safetensors bytes: weights plus metadata, loaded without pickle.
+
+A model file is a safetensors file whose metadata names the architecture, the class names
+and the version; loading parses a JSON header and raw tensors, so it cannot run code. Pickle
+(torch.save) checkpoints are refused.
+"""
+
+from dataclasses import dataclass, field
+import json
+import os
+import tempfile
+
+from amph_common import GRASPS
+from safetensors.torch import load as st_load
+from safetensors.torch import save as st_save
+
+from amph_perception.vision.models import ARCHITECTURES, build_model
+
+FORMAT = 'amph-grasp-model-1'
+#: Largest header accepted (bytes); a real header is a few kB.
+MAX_HEADER = 16 * 1024 * 1024
+
+
+@dataclass
+class ModelInfo:
+    """Metadata travelling with a model."""
+
+    architecture: str
+    version: str = ''
+    class_names: tuple = GRASPS
+    metrics: dict = field(default_factory=dict)
+
+
+def model_to_bytes(model, info):
+    """Serialise `model` (a torch module) and its ModelInfo to safetensors bytes."""
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
+    meta = {'format': FORMAT, 'architecture': info.architecture, 'version': info.version,
+            'class_names': json.dumps(list(info.class_names)),
+            'metrics': json.dumps(info.metrics, default=_json_default)}
+    return st_save(tensors, metadata=meta)
+
+
+def _json_default(value):
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def read_header(data):
+    """Return the JSON header of safetensors bytes; ValueError for anything else."""
+    data = bytes(data)
+    if data[:1] == b'\x80' or data[:2] == b'PK':
+        raise ValueError('refusing a pickle/zip checkpoint (torch.save format): '
+                         'models must be safetensors')
+    if len(data) < 10:
+        raise ValueError('not a safetensors model: too short')
+    size = int.from_bytes(data[:8], 'little')
+    if size <= 0 or size > MAX_HEADER or 8 + size > len(data) or data[8:9] != b'{':
+        raise ValueError('not a safetensors model: bad header')
+    try:
+        return json.loads(data[8:8 + size].decode('utf-8'))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f'not a safetensors model: header is not JSON ({exc})') from None
+
+
+def model_from_bytes(data):
+    """Return (model in eval mode, ModelInfo) from safetensors bytes; ValueError if invalid."""
+    data = bytes(data)
+    meta = read_header(data).get('__metadata__') or {}
+    if meta.get('format') != FORMAT:
+        raise ValueError(f'not an AMPH grasp model (format {meta.get("format")!r})')
+    arch = meta.get('architecture', '')
+    if arch not in ARCHITECTURES:
+        raise ValueError(f'unknown architecture {arch!r} in model')
+    try:
+        class_names = tuple(json.loads(meta.get('class_names', '[]')))
+        metrics = json.loads(meta.get('metrics', '{}'))
+    except json.JSONDecodeError:
+        raise ValueError('model metadata is not valid JSON') from None
+    if class_names != tuple(GRASPS):
+        raise ValueError(f'model classes {list(class_names)} are not the six grasps in order')
+    try:
+        tensors = st_load(data)
+    except Exception as exc:  # safetensors raises its own error types
+        raise ValueError(f'corrupt safetensors data: {exc}') from None
+    model = build_model(arch)
+    try:
+        model.load_state_dict(tensors, strict=True)
+    except RuntimeError as exc:
+        lines = str(exc).strip().splitlines()
+        detail = lines[1].strip() if len(lines) > 1 else lines[0]
+        raise ValueError(f'weights do not fit {arch}: {detail}') from None
+    model.eval()
+    return model, ModelInfo(arch, meta.get('version', ''), class_names, metrics)
+
+
+def write_atomic(path, data):
+    """Write bytes to `path` atomically (temporary file in the same folder, fsync, rename)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix='.tmp-', dir=folder)
+    try:
+        with os.fdopen(fd, 'wb') as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(folder)
+
+
+def _fsync_dir(folder):
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def save_model_file(path, model, info):
+    """Write a model file (safetensors) atomically."""
+    write_atomic(path, model_to_bytes(model, info))
+
+
+def load_model_file(path):
+    """Read a model file; ValueError with a one-line reason when missing or invalid."""
+    if not os.path.isfile(os.fspath(path)):
+        raise ValueError(f'cannot read model {path}: no such file')
+    with open(path, 'rb') as f:
+        data = f.read()
+    try:
+        return model_from_bytes(data)
+    except ValueError as exc:
+        raise ValueError(f'{path}: {exc}') from None

@@ -1,0 +1,64 @@
+"""Grasp networks in PyTorch: the paper's MLP (baseline) and the default small CNN."""
+
+import torch
+from torch import nn
+
+from amph_perception.vision.preprocess import HEIGHT, WIDTH
+
+NUM_CLASSES = 6
+
+
+class PaperMLP(nn.Module):
+    """Esponda & Howard (2018): 80x60 RGB vectorised -> 300 -> 50 -> 6 posteriors."""
+
+    def __init__(self, num_classes=NUM_CLASSES):
+        """Build the three fully connected layers (tanh hidden units)."""
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(3 * HEIGHT * WIDTH, 300), nn.Tanh(),
+            nn.Linear(300, 50), nn.Tanh(),
+            nn.Linear(50, num_classes))
+
+    def forward(self, x):
+        """Return logits (N, 6) of a batch (N, 3, 60, 80)."""
+        return self.net(x)
+
+
+def _block(cin, cout, stride):
+    return [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False),
+            nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
+
+
+class GraspCNN(nn.Module):
+    """Small CNN: four 3x3 conv blocks (three strided), average+max pooling, one linear layer."""
+
+    def __init__(self, num_classes=NUM_CLASSES, width=16):
+        """Build the network; `width` is the channel count of the first block."""
+        super().__init__()
+        w = width
+        self.features = nn.Sequential(
+            *_block(3, w, 2),          # 30x40
+            *_block(w, 2 * w, 2),      # 15x20
+            *_block(2 * w, 4 * w, 2),  # 8x10
+            *_block(4 * w, 4 * w, 1))
+        self.head = nn.Linear(8 * w, num_classes)
+
+    def forward(self, x):
+        """Return logits (N, 6) of a batch (N, 3, 60, 80)."""
+        f = self.features(x)
+        pooled = torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3))], dim=1)
+        return self.head(pooled)
+
+
+#: Architecture names as carried by amph_msgs/GraspModel.architecture.
+ARCHITECTURES = {'paper_mlp': PaperMLP, 'cnn': GraspCNN}
+DEFAULT_ARCHITECTURE = 'cnn'
+
+
+def build_model(architecture):
+    """Return a freshly initialised network of the named architecture."""
+    if architecture not in ARCHITECTURES:
+        raise ValueError(f'unknown architecture {architecture!r} '
+                         f'(known: {", ".join(ARCHITECTURES)})')
+    return ARCHITECTURES[architecture]()

@@ -1,0 +1,117 @@
+"""Image conversion and the single preprocessing path used in training and inference."""
+
+import os
+
+import cv2
+import numpy as np
+
+#: Network input size (width, height), as in the paper: 80x60 RGB.
+WIDTH = 80
+HEIGHT = 60
+#: Normalisation applied after scaling to 0..1.
+MEAN = 0.5
+STD = 0.25
+#: Image sizes accepted from a camera (pixels).
+MIN_SIDE = 8
+MAX_SIDE = 8192
+
+_CHANNELS = {'rgb8': 3, 'bgr8': 3, 'rgba8': 4, 'bgra8': 4, 'mono8': 1}
+ENCODINGS = tuple(_CHANNELS)
+
+
+def image_from_fields(encoding, height, width, step, data):
+    """Return an HxWx3 uint8 RGB array from the fields of a sensor_msgs/Image.
+
+    Raises ValueError with a one-line reason for unsupported encodings or sizes.
+    """
+    enc = str(encoding).lower()
+    if enc not in _CHANNELS:
+        raise ValueError(f'unsupported image encoding {encoding!r} '
+                         f'(supported: {", ".join(ENCODINGS)})')
+    height, width, step = int(height), int(width), int(step)
+    if not (MIN_SIDE <= height <= MAX_SIDE and MIN_SIDE <= width <= MAX_SIDE):
+        raise ValueError(f'unsupported image size {width}x{height} '
+                         f'(each side {MIN_SIDE}..{MAX_SIDE} px)')
+    channels = _CHANNELS[enc]
+    if step < width * channels:
+        raise ValueError(f'image step {step} too small for {width} px of {enc}')
+    try:
+        buf = np.frombuffer(data, dtype=np.uint8)
+    except TypeError:
+        buf = np.asarray(data, dtype=np.uint8).ravel()
+    if buf.size != step * height:
+        raise ValueError(f'image data has {buf.size} bytes, expected {step * height} '
+                         f'({height} rows of {step})')
+    rows = buf.reshape(height, step)[:, :width * channels]
+    pixels = rows.reshape(height, width, channels)
+    return to_rgb(pixels, enc)
+
+
+def to_rgb(pixels, encoding):
+    """Convert an HxWxC uint8 array in `encoding` to a contiguous HxWx3 RGB array."""
+    enc = str(encoding).lower()
+    if enc == 'rgb8':
+        return np.ascontiguousarray(pixels)
+    if enc == 'bgr8':
+        return np.ascontiguousarray(pixels[:, :, ::-1])
+    if enc == 'rgba8':
+        return np.ascontiguousarray(pixels[:, :, :3])
+    if enc == 'bgra8':
+        return np.ascontiguousarray(pixels[:, :, 2::-1])
+    if enc == 'mono8':
+        return np.ascontiguousarray(np.repeat(pixels.reshape(pixels.shape[0],
+                                                             pixels.shape[1], 1), 3, axis=2))
+    raise ValueError(f'unsupported image encoding {encoding!r}')
+
+
+def check_rgb(image):
+    """Validate an RGB image array (HxWx3 uint8); return it, or raise ValueError."""
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3:
+        raise ValueError(f'expected an HxWx3 RGB image, got shape {arr.shape}')
+    if arr.dtype != np.uint8:
+        raise ValueError(f'expected uint8 pixels, got {arr.dtype}')
+    h, w = arr.shape[:2]
+    if not (MIN_SIDE <= h <= MAX_SIDE and MIN_SIDE <= w <= MAX_SIDE):
+        raise ValueError(f'unsupported image size {w}x{h}')
+    return arr
+
+
+def resize(image):
+    """Resize an RGB image to the network's 80x60 (area interpolation)."""
+    arr = check_rgb(image)
+    if arr.shape[0] == HEIGHT and arr.shape[1] == WIDTH:
+        return arr
+    return cv2.resize(arr, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
+
+
+def preprocess(image):
+    """Return the network input of one RGB image: float32 array (3, 60, 80), normalised."""
+    small = resize(image).astype(np.float32) * (1.0 / 255.0)
+    return ((small - MEAN) / STD).transpose(2, 0, 1).copy()
+
+
+def preprocess_batch(images):
+    """Return the stacked network inputs (N, 3, 60, 80) of a sequence of RGB images."""
+    if len(images) == 0:
+        return np.zeros((0, 3, HEIGHT, WIDTH), np.float32)
+    return np.stack([preprocess(img) for img in images])
+
+
+def load_image(path):
+    """Read an image file as RGB uint8; ValueError with a one-line reason when unreadable."""
+    if not os.path.isfile(str(path)):
+        raise ValueError(f'cannot read image {path}: no such file')
+    data = np.fromfile(str(path), dtype=np.uint8)
+    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    if bgr is None:
+        raise ValueError(f'cannot read image {path}: not a decodable image')
+    return check_rgb(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+
+
+def encode_png(image):
+    """Return PNG bytes of an RGB image."""
+    ok, buf = cv2.imencode('.png', cv2.cvtColor(check_rgb(image), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError('PNG encoding failed')
+    return buf.tobytes()

@@ -1,0 +1,292 @@
+"""Training, evaluation and fast adaptation of grasp networks (no rclpy).
+
+Two recipes: the paper's protocol for the MLP baseline (50/25/25 stratified split, five
+folds, the fold with the best validation accuracy kept) and the default recipe for the CNN
+(75/25 stratified split, augmentation, AdamW, cosine schedule). Fast adaptation fine-tunes a
+copy of the current model on the newest examples mixed with a class-balanced replay of older
+ones, so new examples of one object do not make the network forget the others.
+"""
+
+import copy
+from dataclasses import asdict, dataclass, field
+import math
+import time
+
+from amph_common import GRASPS
+import numpy as np
+import torch
+from torch import nn
+
+from amph_perception.vision.classifier import posteriors_of
+from amph_perception.vision.models import build_model
+
+
+@dataclass
+class Recipe:
+    """How to train a network from scratch."""
+
+    architecture: str = 'cnn'
+    epochs: int = 30
+    batch_size: int = 32
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    augment: bool = True
+    seed: int = 0
+
+
+@dataclass
+class AdaptRecipe:
+    """How to adapt a trained network to new examples."""
+
+    epochs: int = 8
+    batch_size: int = 32
+    lr: float = 1e-3
+    replay_ratio: float = 3.0
+    augment: bool = True
+    seed: int = 0
+
+
+DEFAULT_RECIPE = Recipe('cnn', epochs=20, batch_size=32, lr=3e-3, weight_decay=1e-4,
+                        augment=True)
+PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_decay=0.0,
+                      augment=False)
+
+
+def recipe_for(architecture):
+    """Return a copy of the standard recipe of an architecture."""
+    base = PAPER_RECIPE if architecture == 'paper_mlp' else DEFAULT_RECIPE
+    out = copy.copy(base)
+    out.architecture = architecture
+    return out
+
+
+@dataclass
+class TrainResult:
+    """A trained model and its held-out metrics."""
+
+    model: nn.Module
+    architecture: str
+    metrics: dict = field(default_factory=dict)
+
+
+def stratified_split(labels, fractions, seed=0):
+    """Split indices into len(fractions) parts, each class divided in those proportions."""
+    labels = np.asarray(labels)
+    rng = np.random.default_rng(seed)
+    fractions = np.asarray(fractions, np.float64) / np.sum(fractions)
+    parts = [[] for _ in fractions]
+    for cls in np.unique(labels):
+        idx = rng.permutation(np.flatnonzero(labels == cls))
+        bounds = np.round(np.cumsum(fractions) * len(idx)).astype(int)
+        start = 0
+        for k, end in enumerate(bounds):
+            parts[k].extend(idx[start:end].tolist())
+            start = end
+    return [np.array(sorted(p), dtype=np.int64) for p in parts]
+
+
+def augment_batch(x, gen):
+    """Random shift (up to 6 px), horizontal flip and brightness/contrast jitter."""
+    n = x.shape[0]
+    out = torch.empty_like(x)
+    shifts = torch.randint(-6, 7, (n, 2), generator=gen)
+    flips = torch.rand(n, generator=gen) < 0.5
+    for i in range(n):
+        img = torch.roll(x[i], shifts=(int(shifts[i, 0]), int(shifts[i, 1])), dims=(1, 2))
+        out[i] = torch.flip(img, dims=(2,)) if flips[i] else img
+    gain = 1.0 + 0.2 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5)
+    bias = 0.4 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5)
+    return out * gain + bias
+
+
+def _as_tensor(x):
+    return torch.as_tensor(np.asarray(x, np.float32))
+
+
+def fit(model, inputs, labels, recipe, progress=None):
+    """Train `model` in place on preprocessed inputs (N, 3, 60, 80); return loss history."""
+    x = _as_tensor(inputs)
+    y = torch.as_tensor(np.asarray(labels, np.int64))
+    if len(x) == 0:
+        raise ValueError('no training examples')
+    torch.manual_seed(recipe.seed)
+    gen = torch.Generator().manual_seed(recipe.seed)
+    opt = torch.optim.AdamW(model.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
+    steps_per_epoch = max(1, math.ceil(len(x) / recipe.batch_size))
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=recipe.lr, total_steps=recipe.epochs * steps_per_epoch, pct_start=0.2)
+    # Class weights balance the loss when one grasp has more objects than another.
+    counts = torch.bincount(y, minlength=len(GRASPS)).float()
+    weights = torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
+                          torch.zeros_like(counts))
+    loss_fn = nn.CrossEntropyLoss(weight=weights)
+    history = []
+    model.train()
+    for epoch in range(recipe.epochs):
+        perm = torch.randperm(len(x), generator=gen)
+        total = 0.0
+        for b in range(steps_per_epoch):
+            idx = perm[b * recipe.batch_size:(b + 1) * recipe.batch_size]
+            if len(idx) < 2 and len(x) >= 2:
+                continue
+            xb = x[idx]
+            if recipe.augment:
+                xb = augment_batch(xb, gen)
+            loss = loss_fn(model(xb), y[idx])
+            if not torch.isfinite(loss):
+                raise RuntimeError(f'training diverged (loss {float(loss)}) in epoch {epoch + 1}')
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += loss.item() * len(idx)
+        history.append(total / len(x))
+        if progress is not None:
+            progress(epoch + 1, recipe.epochs, history[-1])
+    model.eval()
+    return history
+
+
+def evaluate(model, inputs, labels):
+    """Return held-out metrics: accuracy, per-class accuracy, confusion matrix, mean p(true)."""
+    labels = np.asarray(labels, np.int64)
+    k = len(GRASPS)
+    if len(labels) == 0:
+        return {'n': 0, 'accuracy': float('nan'), 'per_class_accuracy': [float('nan')] * k,
+                'confusion': [[0] * k for _ in range(k)], 'mean_true_posterior': float('nan')}
+    post = posteriors_of(model, np.asarray(inputs, np.float32))
+    pred = post.argmax(axis=1)
+    conf = np.zeros((k, k), np.int64)
+    for t, p in zip(labels, pred):
+        conf[t, p] += 1
+    per_class = [float(conf[c, c] / conf[c].sum()) if conf[c].sum() else float('nan')
+                 for c in range(k)]
+    return {'n': int(len(labels)), 'accuracy': float((pred == labels).mean()),
+            'per_class_accuracy': per_class, 'confusion': conf.tolist(),
+            'mean_true_posterior': float(post[np.arange(len(labels)), labels].mean())}
+
+
+def _check_labels(labels, minimum_per_class=1):
+    labels = np.asarray(labels)
+    if labels.size == 0:
+        raise ValueError('no training examples')
+    present = np.unique(labels)
+    if len(present) < 2:
+        raise ValueError(f'need examples of at least two grasps, have only '
+                         f'{", ".join(GRASPS[int(c)] for c in present)}')
+    small = [GRASPS[int(c)] for c in present if (labels == c).sum() < minimum_per_class]
+    if small:
+        raise ValueError(f'fewer than {minimum_per_class} examples of {", ".join(small)}')
+
+
+def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
+    """Train with the default recipe on a stratified split; metrics on the held-out part."""
+    recipe = recipe or recipe_for('cnn')
+    _check_labels(labels, 2 if holdout > 0 else 1)
+    inputs = np.asarray(inputs, np.float32)
+    labels = np.asarray(labels, np.int64)
+    start = time.perf_counter()
+    if holdout > 0:
+        train_idx, test_idx = stratified_split(labels, [1 - holdout, holdout], recipe.seed)
+    else:
+        train_idx, test_idx = np.arange(len(labels)), np.zeros(0, np.int64)
+    model = build_model(recipe.architecture)
+    history = fit(model, inputs[train_idx], labels[train_idx], recipe, progress)
+    metrics = evaluate(model, inputs[test_idx], labels[test_idx])
+    metrics.update({'protocol': 'default', 'recipe': asdict(recipe),
+                    'n_train': int(len(train_idx)), 'n_test': int(len(test_idx)),
+                    'final_loss': history[-1], 'train_s': time.perf_counter() - start})
+    return TrainResult(model, recipe.architecture, metrics)
+
+
+def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
+    """The paper's protocol: `folds` stratified 50/25/25 splits, best validation kept."""
+    recipe = recipe or recipe_for('paper_mlp')
+    _check_labels(labels, 4)
+    inputs = np.asarray(inputs, np.float32)
+    labels = np.asarray(labels, np.int64)
+    start = time.perf_counter()
+    best = None
+    fold_scores = []
+    for fold in range(folds):
+        tr, va, te = stratified_split(labels, [0.5, 0.25, 0.25], recipe.seed + fold)
+        fold_recipe = copy.copy(recipe)
+        fold_recipe.seed = recipe.seed + fold
+
+        def fold_progress(epoch, epochs, loss, fold=fold):
+            if progress is not None:
+                progress(fold * epochs + epoch, folds * epochs, loss)
+        model = build_model(recipe.architecture)
+        fit(model, inputs[tr], labels[tr], fold_recipe, fold_progress)
+        val = evaluate(model, inputs[va], labels[va])['accuracy']
+        fold_scores.append(val)
+        if best is None or val > best[0]:
+            best = (val, fold, model, te, len(tr))
+    val, fold, model, te, n_train = best
+    metrics = evaluate(model, inputs[te], labels[te])
+    metrics.update({'protocol': 'paper', 'recipe': asdict(recipe), 'folds': folds,
+                    'best_fold': fold, 'fold_val_accuracy': fold_scores,
+                    'n_train': int(n_train), 'n_test': int(len(te)),
+                    'train_s': time.perf_counter() - start})
+    return TrainResult(model, recipe.architecture, metrics)
+
+
+def balanced_replay(labels, count, rng):
+    """Pick `count` indices of `labels`, spread as evenly over the classes as possible."""
+    labels = np.asarray(labels)
+    if count <= 0 or labels.size == 0:
+        return np.zeros(0, np.int64)
+    classes = np.unique(labels)
+    per = int(math.ceil(count / len(classes)))
+    picks = []
+    for cls in classes:
+        idx = np.flatnonzero(labels == cls)
+        picks.extend(rng.choice(idx, size=min(per, len(idx)), replace=False).tolist())
+    picks = rng.permutation(np.array(picks, np.int64))
+    return picks[:count]
+
+
+def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
+    """Return a copy of `model` fine-tuned on new examples plus a replay of old ones.
+
+    Batch-norm statistics stay frozen, the replay is class-balanced and is redrawn every
+    epoch, so accuracy on the objects not in the new examples is kept.
+    """
+    recipe = recipe or AdaptRecipe()
+    new_inputs = np.asarray(new_inputs, np.float32)
+    new_labels = np.asarray(new_labels, np.int64)
+    old_inputs = np.asarray(old_inputs, np.float32).reshape((-1,) + new_inputs.shape[1:])
+    old_labels = np.asarray(old_labels, np.int64)
+    if len(new_labels) == 0:
+        raise ValueError('no new examples to adapt from')
+    torch.manual_seed(recipe.seed)
+    gen = torch.Generator().manual_seed(recipe.seed)
+    rng = np.random.default_rng(recipe.seed)
+    out = copy.deepcopy(model)
+    opt = torch.optim.AdamW(out.parameters(), lr=recipe.lr, weight_decay=0.0)
+    loss_fn = nn.CrossEntropyLoss()
+    x_new = torch.as_tensor(new_inputs)
+    y_new = torch.as_tensor(new_labels)
+    n_replay = int(round(recipe.replay_ratio * len(new_labels)))
+    for epoch in range(recipe.epochs):
+        rep = balanced_replay(old_labels, n_replay, rng)
+        x = torch.cat([x_new, torch.as_tensor(old_inputs[rep])])
+        y = torch.cat([y_new, torch.as_tensor(old_labels[rep])])
+        perm = torch.randperm(len(x), generator=gen)
+        out.train()
+        for m in out.modules():
+            if isinstance(m, nn.BatchNorm2d):
+                m.eval()
+        for b in range(0, len(x), recipe.batch_size):
+            idx = perm[b:b + recipe.batch_size]
+            if len(idx) < 2:
+                continue
+            xb = augment_batch(x[idx], gen) if recipe.augment else x[idx]
+            loss = loss_fn(out(xb), y[idx])
+            if not torch.isfinite(loss):
+                raise RuntimeError(f'adaptation diverged (loss {float(loss)})')
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    out.eval()
+    return out
