@@ -73,11 +73,15 @@ class GuiNode(Node):
         self.retrain_client = self.create_client(Retrain, '/trainer/retrain')
         self.create_subscription(Image, '/camera/image_raw', self._on_image,
                                  qos_profile_sensor_data)
+        # rclpy inspects callbacks' signatures, which Qt's emit has none of: wrap them.
         self.create_subscription(GraspPrediction, '/grasp/prediction',
-                                 bridge.prediction.emit, RELIABLE)
-        self.create_subscription(HandStatus, '/hand/status', bridge.status.emit, RELIABLE)
-        self.create_subscription(Understanding, '/nlu/result', bridge.nlu.emit, RELIABLE)
-        self.create_subscription(GraspModel, '/grasp/model', bridge.model.emit, LATCHED)
+                                 lambda msg: bridge.prediction.emit(msg), RELIABLE)
+        self.create_subscription(HandStatus, '/hand/status',
+                                 lambda msg: bridge.status.emit(msg), RELIABLE)
+        self.create_subscription(Understanding, '/nlu/result',
+                                 lambda msg: bridge.nlu.emit(msg), RELIABLE)
+        self.create_subscription(GraspModel, '/grasp/model',
+                                 lambda msg: bridge.model.emit(msg), LATCHED)
 
     def _param(self, name, default, description):
         return self.declare_parameter(
@@ -129,7 +133,7 @@ class GuiNode(Node):
                                   else Retrain.Request.FULL,
                                   newest=self.adapt_newest if mode == 'adapt' else 0)
         future = self.retrain_client.call_async(request)
-        future.add_done_callback(self.bridge.retrainDone.emit)
+        future.add_done_callback(lambda done: self.bridge.retrainDone.emit(done))
         return None
 
 
