@@ -1,0 +1,111 @@
+"""Guided calibration routine fed by the live stream (no rclpy).
+
+For every gesture in turn the wearer is prompted, gets `settle_s` seconds to get into
+the gesture (discarded), then holds it for `hold_s` seconds while samples are collected.
+Prompts go to `prompt(text)` (the node logs them). Feed samples with `feed(rows)`; when
+`done`, `data` maps gesture -> (samples, channels) and `apply(model)` refits the model
+(or, with realign_only, re-aligns it from the first active gesture).
+"""
+
+import numpy as np
+
+DEFAULT_GESTURES = ('rest', 'fist', 'spread', 'wave_in', 'wave_out')
+
+
+class CalibrationRoutine:
+    """State machine of the guided routine; see the module docstring."""
+
+    def __init__(self, gestures=DEFAULT_GESTURES, hold_s=3.0, settle_s=1.0,
+                 sample_rate_hz=200.0, realign_only=False, prompt=None):
+        """Configure the gesture sequence and timing."""
+        gestures = [str(g).strip().lower() for g in gestures if str(g).strip()]
+        if not gestures:
+            raise ValueError('no gestures to calibrate')
+        if len(set(gestures)) != len(gestures):
+            raise ValueError('a gesture is listed twice')
+        if hold_s <= 0 or settle_s < 0:
+            raise ValueError('hold time must be > 0 and settle time >= 0')
+        if realign_only:
+            active = [g for g in gestures if g != 'rest']
+            if not active:
+                raise ValueError('re-alignment needs an active gesture (fist, spread, ...)')
+            gestures = active[:1]
+        self.gestures = gestures
+        self.realign_only = bool(realign_only)
+        self.rate = float(sample_rate_hz)
+        self.hold = int(round(hold_s * sample_rate_hz))
+        self.settle = int(round(settle_s * sample_rate_hz))
+        self.prompt = prompt or (lambda text: None)
+        self.data = {}
+        self._index = 0
+        self._seen = 0
+        self._rows = []
+        self.prompt(self._instruction())
+
+    def _instruction(self):
+        g = self.gestures[self._index]
+        secs = self.hold / self.rate
+        return (f'calibration {self._index + 1}/{len(self.gestures)}: {g.upper()} now, '
+                f'hold it for {secs:.1f} s')
+
+    @property
+    def done(self):
+        """Tell whether every gesture has been recorded."""
+        return self._index >= len(self.gestures)
+
+    @property
+    def progress(self):
+        """Fraction of the routine done, 0..1."""
+        per = self.settle + self.hold
+        return min(1.0, (self._index * per + self._seen) / (len(self.gestures) * per))
+
+    def feed(self, rows):
+        """Take (n, channels) samples of the live stream."""
+        rows = np.asarray(rows, dtype=float)
+        for row in rows:
+            if self.done:
+                return
+            if self._seen >= self.settle:
+                self._rows.append(row)
+            self._seen += 1
+            if self._seen >= self.settle + self.hold:
+                gesture = self.gestures[self._index]
+                self.data[gesture] = np.array(self._rows)
+                self._rows, self._seen = [], 0
+                self._index += 1
+                if self.done:
+                    self.prompt('calibration: relax, recording complete')
+                else:
+                    self.prompt(self._instruction())
+
+    def apply(self, model):
+        """Refit or re-align `model` from the recorded data; return (accuracy, text)."""
+        if not self.done:
+            raise RuntimeError('calibration is not complete')
+        if self.realign_only:
+            info = model.realign(self.data)
+            acc = model.accuracy(self.data)
+            return acc, (f're-aligned from {", ".join(self.data)}: shift {info["shift"]:g} '
+                         f'electrodes{", reversed" if info["flip"] else ""}')
+        acc = cross_validated_accuracy(model, self.data)
+        info = model.recalibrate(self.data)
+        return acc, (f'refit on {", ".join(self.data)}: shift {info.get("shift", 0):g} '
+                     f'electrodes{", reversed" if info.get("flip") else ""}')
+
+
+def cross_validated_accuracy(model, data, folds=2):
+    """Window accuracy on each half of the calibration data when refit on the other half."""
+    hits = total = 0
+    for k in range(folds):
+        train, test = {}, {}
+        for g, d in data.items():
+            parts = np.array_split(np.asarray(d), folds)
+            test[g] = parts[k]
+            train[g] = np.vstack([p for j, p in enumerate(parts) if j != k])
+        trial = model.copy()
+        trial.recalibrate(train)
+        for g, d in test.items():
+            pred = trial.predict(d)
+            hits += sum(p == g for p in pred)
+            total += len(pred)
+    return hits / total if total else float('nan')

@@ -1,0 +1,65 @@
+"""The guided calibration routine on a live-like stream."""
+
+import numpy as np
+import pytest
+
+from amph_perception.emg import align
+from amph_perception.emg.calibration import CalibrationRoutine
+from amph_perception.emg.classifier import GestureModel
+from amph_perception.emg.dataset import default_data_dir, load_recordings
+from amph_perception.emg.sources import ReplaySource, SyntheticSource
+
+
+def test_routine_prompts_and_collects_after_settling():
+    prompts = []
+    rt = CalibrationRoutine(('rest', 'fist'), hold_s=1.0, settle_s=0.5, prompt=prompts.append)
+    src = SyntheticSource('rest:1.5,fist:1.5', seed=2, loop=False)
+    for i in range(0, 600, 7):
+        rt.feed(src.read(7))
+    assert rt.done and rt.progress == 1.0
+    assert set(rt.data) == {'rest', 'fist'}
+    assert all(len(d) == 200 for d in rt.data.values())
+    assert np.array_equal(rt.data['fist'], src.samples[400:600])   # settle skipped
+    assert len(prompts) == 3 and 'FIST' in prompts[1]
+
+
+def test_full_calibration_from_scratch_learns_the_wearer():
+    script = 'rest:1.5,fist:1.5,spread:1.5,wave_in:1.5,wave_out:1.5'
+    rt = CalibrationRoutine(hold_s=1.0, settle_s=0.5)
+    rt.feed(ReplaySource(default_data_dir(), script, repetition=3).read(1500))
+    model = GestureModel()
+    acc, text = rt.apply(model)
+    assert model.fitted and acc >= 0.9 and 'refit' in text
+    recs = load_recordings(default_data_dir())
+    held = {g: recs[(3, g)][300:] for g in ('rest', 'fist', 'spread', 'wave_in', 'wave_out')}
+    assert model.accuracy(held) >= 0.95
+
+
+def test_realign_only_uses_one_gesture_and_keeps_the_lda():
+    recs = load_recordings(default_data_dir())
+    model = GestureModel().fit({g: [recs[(r, g)] for r in (0, 1, 2)]
+                                for g in ('rest', 'fist', 'spread', 'wave_in', 'wave_out')})
+    before = model.accuracy({g: recs[(3, g)] for g in ('fist', 'spread', 'wave_in')})
+    rt = CalibrationRoutine(('rest', 'fist', 'spread'), hold_s=1.0, settle_s=0.5,
+                            realign_only=True)
+    assert rt.gestures == ['fist']
+    rt.feed(recs[(3, 'fist')][:300])
+    acc, text = rt.apply(model)
+    assert 'reversed' in text and acc >= 0.9
+    after = model.accuracy({g: recs[(3, g)] for g in ('fist', 'spread', 'wave_in')})
+    assert before < 0.5 < 0.95 <= after
+    assert np.allclose(model.mixing, align.mixing_matrix(6, True))
+
+
+def test_bad_routines():
+    with pytest.raises(ValueError):
+        CalibrationRoutine(())
+    with pytest.raises(ValueError):
+        CalibrationRoutine(('fist', 'fist'))
+    with pytest.raises(ValueError):
+        CalibrationRoutine(('rest',), realign_only=True)
+    with pytest.raises(ValueError):
+        CalibrationRoutine(('fist',), hold_s=0)
+    rt = CalibrationRoutine(('fist',))
+    with pytest.raises(RuntimeError):
+        rt.apply(GestureModel())

@@ -1,0 +1,136 @@
+"""Streaming decisions: windows, gaps, bad samples, on-change events and hand commands."""
+
+import numpy as np
+import pytest
+
+from amph_perception.emg.classifier import GestureModel
+from amph_perception.emg.sources import SyntheticSource
+from amph_perception.emg.stream import (Decision, GestureTracker, parse_command_map,
+                                        StreamDecoder)
+
+GESTURES = ('rest', 'fist', 'spread', 'wave_in', 'wave_out')
+
+
+@pytest.fixture(scope='module')
+def model():
+    src = SyntheticSource(','.join(f'{g}:4' for g in GESTURES), seed=1, loop=False)
+    data = {}
+    labels = np.array(src.labels)
+    for g in GESTURES:
+        data[g] = src.samples[labels == g]
+    return GestureModel().fit(data)
+
+
+def feed(decoder, samples, chunk=5, seq0=0, t0=0.0):
+    out = []
+    for i in range(0, len(samples), chunk):
+        out += decoder.push(seq0 + i, t0 + (seq0 + i) / 200.0, samples[i:i + chunk],
+                            arrival=t0 + (seq0 + i) / 200.0)
+    return out
+
+
+def test_decisions_every_increment_follow_the_gesture(model):
+    src = SyntheticSource('rest:1,fist:1,spread:1', seed=7, loop=False)
+    dec = StreamDecoder(model)
+    out = feed(dec, src.samples)
+    # first decision when the 40-sample window is full, then every 10 samples
+    assert len(out) == (600 - 40) // 10 + 1
+    assert out[0].stamp == pytest.approx(39 / 200.0)
+    fist = [d.gesture for d in out if 1.3 < d.stamp < 2.0]
+    spread = [d.gesture for d in out if 2.3 < d.stamp < 3.0]
+    assert fist and all(g == 'fist' for g in fist)
+    assert spread and all(g == 'spread' for g in spread)
+    assert all(0.0 <= d.confidence <= 1.0 for d in out)
+
+
+def test_gap_in_sequence_goes_to_rest_and_never_closes(model):
+    fist = SyntheticSource('fist:2', seed=3, loop=False).samples
+    dec = StreamDecoder(model, gap_timeout_s=0.25)
+    tracker = GestureTracker()
+    cmds = []
+    for d in feed(dec, fist[:200]):
+        cmds.append(tracker.update(d)[1])
+    assert cmds.count('close') == 1
+    # 100 samples (0.5 s) lost, then the fist goes on
+    after = feed(dec, fist[300:], seq0=300)
+    assert after[0].gesture == 'rest' and after[0].reason == 'gap'
+    assert dec.counts['missing'] == 1
+    changed, cmd = tracker.update(after[0])
+    assert changed and cmd is None
+    # a fresh full window is needed before the next decision: none within 39 samples
+    assert after[1].stamp >= (300 + 39) / 200.0 - 1e-9
+    assert after[1].gesture == 'fist'
+
+
+def test_silent_stream_times_out_to_rest(model):
+    fist = SyntheticSource('fist:1', seed=4, loop=False).samples
+    dec = StreamDecoder(model, gap_timeout_s=0.25)
+    out = feed(dec, fist)
+    assert out[-1].gesture == 'fist'
+    last_arrival = (len(fist) - 5) / 200.0
+    assert dec.check(last_arrival + 0.1) == []
+    timeout = dec.check(last_arrival + 0.3)
+    assert [d.gesture for d in timeout] == ['rest'] and timeout[0].reason == 'timeout'
+    assert dec.check(last_arrival + 0.6) == []           # reported once
+    tracker = GestureTracker()
+    tracker.update(out[-1])
+    assert tracker.update(timeout[0]) == (True, None)
+
+
+def test_bad_chunks_are_reported_and_skipped(model):
+    problems = []
+    dec = StreamDecoder(model, report=lambda kind, text: problems.append(kind))
+    rest = SyntheticSource('rest:1', seed=5, loop=False).samples
+    assert dec.push(0, 0.0, np.zeros((5, 7))) == []
+    assert dec.push(0, 0.0, rest[:5], channel_count=6) == []
+    assert dec.push(0, 0.0, np.zeros(13)) == []
+    bad = rest[:40].copy()
+    bad[3, 2] = np.nan
+    bad[10, 0] = 127.0
+    bad[11, 5] = -128.0
+    assert dec.push(0, 0.0, bad) == []                   # 37 good samples: window not full
+    assert dec.push(40, 0.2, rest[40:43]) != []          # 40 now
+    assert problems.count('channels') == 3
+    assert 'nan' in problems and 'saturated' in problems
+
+
+def test_repeated_samples_are_dropped(model):
+    rest = SyntheticSource('rest:1', seed=6, loop=False).samples
+    dec = StreamDecoder(model)
+    feed(dec, rest[:60])
+    n_before = len(dec._buf)
+    assert dec.push(50, 0.25, rest[50:60]) == []         # a repeated chunk
+    assert dec.counts['repeated'] == 1
+    assert len(dec._buf) == n_before
+    out = dec.push(55, 0.275, rest[55:70])               # half overlap: only 60..69 used
+    assert dec.counts['repeated'] == 2
+    assert len(out) == 1
+
+
+def test_majority_vote_smooths_single_outliers(model):
+    dec = StreamDecoder(model, vote=3)
+    dec._votes.extend([('fist', 0.9), ('fist', 0.9)])
+    model_classify = model.classify_window
+    try:
+        model.classify_window = lambda w: ('spread', 0.8)
+        dec._buf.extend(np.zeros((40, 8)))
+        assert dec._decide(0.0).gesture == 'fist'
+        assert dec._decide(0.0).gesture == 'spread'      # now 2 of 3
+    finally:
+        model.classify_window = model_classify
+
+
+def test_tracker_commands_on_transition_only():
+    tr = GestureTracker(parse_command_map('fist:close, spread:open'))
+    seq = ['rest', 'fist', 'fist', 'rest', 'spread', 'wave_in', 'fist']
+    cmds = [tr.update(Decision(g, 0.9, 0.0))[1] for g in seq]
+    assert cmds == [None, 'close', None, None, 'open', None, 'close']
+    swapped = GestureTracker(parse_command_map('wave_in:close,wave_out:open'))
+    assert swapped.update(Decision('fist', 1, 0))[1] is None
+    assert swapped.update(Decision('wave_in', 1, 0))[1] == 'close'
+
+
+@pytest.mark.parametrize('text', ['fist', 'fist:grab', 'rest:close', ':open'])
+def test_bad_command_maps(text):
+    with pytest.raises(ValueError):
+        parse_command_map(text)
