@@ -8,7 +8,7 @@ States (the HandStatus constants)::
       ▲                      │                     │
       └──arrived── opening ◀─┴───────OPEN──────────┘
     any ──STOP──▶ stopped  (frozen where the hand is; any command resumes)
-    any ──POWER_DOWN──▶ powering_down ──arrived at open──▶ powered_down (motors off)
+    any ──POWER_DOWN──▶ powering_down ──arrived at zero──▶ powered_down (motors off)
     powered_down ──OPEN / CLOSE / GRASP──▶ motors on again
 
 CLOSE picks the newest prediction whose image is at most `max_prediction_age_s` old and whose
@@ -184,6 +184,7 @@ class HandController:
                 self._set(source=source, message='already powered down')
                 return None
             self._move(OPEN_POSTURE, POWERING_DOWN, '', source, 'powering down: opening')
+            self.target = self.table.clamp((0.0,) * len(MOTOR_NAMES))   # fully open: slack
             return None
         if action == 'open':
             self.waiting_until = None

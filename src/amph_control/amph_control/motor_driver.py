@@ -1,14 +1,17 @@
 """Motor driver of the real hand: six DC motors on L293D H-bridges with quadrature encoders.
 
 Plain Python (gpiozero, no rclpy); the node in motor_driver_node.py wraps it. Per motor a
-gpiozero Motor (PWM on the L293D enable pin and two direction pins, or, with `enable: null`,
-PWM on the two input pins while EN is tied high) and a gpiozero RotaryEncoder (A/B), and the
-shared PID (amph_control.pid) from encoder angle to duty in [-1, 1].
+gpiozero Motor on one L293D channel and a gpiozero RotaryEncoder (A/B), and the shared PID
+(amph_control.pid) from encoder angle to duty in [-1, 1]. gpiozero's Motor puts the PWM on
+the two direction inputs (forward/backward) and holds the optional enable pin high; this
+driver also drops that enable pin while the motors are disabled (coasting, no current), so
+`enable` may be a GPIO or null (EN tied to 5 V).
 
 Safety, all in this module so it is tested without ROS:
 
-- stop(): zero duty on every motor at once, latched until release() (any new command).
-- set_enabled(False): motors off until enabled again (POWER_DOWN done).
+- stop(): zero duty on every motor at once (both inputs low: the L293D brakes), latched
+  until release() (any new command).
+- set_enabled(False): motors off (and EN low where wired) until enabled again.
 - stall protection: |duty| >= stall_duty with less than stall_motion_rad of encoder motion
   for stall_time_s cuts that motor and reports it; the cut clears when the setpoint asks
   the motor to move the other way, or on clear_faults() (a new command).
@@ -189,6 +192,12 @@ class MotorChannel:
         else:
             self.motor.stop()
 
+    def set_power(self, on):
+        """Drive the L293D enable pin (if wired): low = outputs off, the motor coasts."""
+        enable = getattr(self.motor, 'enable_device', None)
+        if enable is not None:
+            enable.value = bool(on)
+
     def off(self):
         """Zero duty and forget the PID history."""
         self.drive(0.0)
@@ -266,11 +275,11 @@ class MotorDriver:
             if enabled == self.enabled:
                 return
             self.enabled = enabled
+            for channel in self.channels:
+                channel.off()
+                channel.set_power(enabled)
             if enabled:
                 self._hold_here()
-            else:
-                for channel in self.channels:
-                    channel.off()
 
     def clear_faults(self):
         """Clear every stall cut-off."""

@@ -48,6 +48,7 @@ class PostureTable:
         return str(name).strip().lower() in self.postures
 
     def names(self):
+        """Return the posture names (open and the grasps, plus any extra)."""
         return tuple(self.postures)
 
     def clamp(self, targets):
@@ -88,36 +89,48 @@ def load_postures(path=None):
     return parse_postures(data, source=path)
 
 
+def _is_number(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def parse_postures(data, source='<table>'):
     """Validate a posture table already parsed from YAML."""
     if not isinstance(data, dict):
         raise PostureError(f'{source}: expected a mapping with motors, limits, postures')
-    if tuple(data.get('motors', ())) != MOTOR_NAMES:
+    motors = data.get('motors')
+    if not isinstance(motors, (list, tuple)) or tuple(motors) != MOTOR_NAMES:
         raise PostureError(f'{source}: motors must be {list(MOTOR_NAMES)}')
+    if not isinstance(data.get('limits'), dict):
+        raise PostureError(f'{source}: limits must map each motor to [low, high]')
     limits = {}
     for motor in MOTOR_NAMES:
-        pair = (data.get('limits') or {}).get(motor)
+        pair = data['limits'].get(motor)
         if (not isinstance(pair, (list, tuple)) or len(pair) != 2
-                or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in pair)
+                or not all(_is_number(v) and math.isfinite(v) for v in pair)
                 or pair[0] >= pair[1]):
             raise PostureError(f'{source}: limits.{motor} must be [low, high] with low < high')
         limits[motor] = (float(pair[0]), float(pair[1]))
     postures = {}
     raw = data.get('postures') or {}
+    if not isinstance(raw, dict):
+        raise PostureError(f'{source}: postures must be a mapping of name -> targets, speed')
     for name in (OPEN,) + GRASPS:
         if name not in raw:
             raise PostureError(f'{source}: posture {name!r} is missing')
     for name, entry in raw.items():
-        targets = (entry or {}).get('targets')
-        speed = (entry or {}).get('speed')
+        if not isinstance(entry, dict):
+            raise PostureError(f'{source}: posture {name!r} must be a mapping with targets '
+                               'and speed')
+        targets = entry.get('targets')
+        speed = entry.get('speed')
         if not isinstance(targets, (list, tuple)) or len(targets) != len(MOTOR_NAMES):
             raise PostureError(f'{source}: {name}.targets must list {len(MOTOR_NAMES)} values')
         for motor, value in zip(MOTOR_NAMES, targets):
             low, high = limits[motor]
-            if not isinstance(value, (int, float)) or not (low <= value <= high):
+            if not _is_number(value) or not (low <= value <= high):
                 raise PostureError(f'{source}: {name}.{motor} = {value!r} is outside '
                                    f'[{low}, {high}]')
-        if not isinstance(speed, (int, float)) or not (math.isfinite(speed) and speed > 0):
+        if not _is_number(speed) or not (math.isfinite(speed) and speed > 0):
             raise PostureError(f'{source}: {name}.speed must be a number > 0')
         postures[str(name).lower()] = Posture(str(name).lower(),
                                               tuple(float(v) for v in targets), float(speed))
