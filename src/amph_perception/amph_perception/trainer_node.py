@@ -1,0 +1,160 @@
+"""Trainer node: stores /grasp/example in its own dataset, serves /trainer/retrain.
+
+The node never reads another node's files: examples arrive over /grasp/example and are kept
+in its own dataset_dir (which may be seeded with `render_dataset --out DIR`); trained models
+leave over /grasp/model (transient local, so a classifier started later gets the newest) and
+are kept as numbered versions in models_dir. Training runs in a worker thread; examples keep
+being stored meanwhile (multi-threaded executor), a second request while one trains is
+refused, and a failed training keeps the current model and says why.
+"""
+
+import json
+import os
+import threading
+
+from amph_msgs.msg import GraspExample, GraspModel
+from amph_msgs.srv import Retrain
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from amph_perception.vision.dataset import DatasetStore
+from amph_perception.vision.model_io import load_model_file, model_to_bytes
+from amph_perception.vision.retrain import RetrainEngine, RetrainError
+from amph_perception.vision.ros_convert import store_example
+from amph_perception.vision.versions import ModelVersions
+
+MODEL_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       reliability=ReliabilityPolicy.RELIABLE)
+DEFAULT_ROOT = os.path.join('~', '.local', 'share', 'amph', 'trainer')
+
+
+class TrainerNode(Node):
+    """Keep a dataset, retrain on request, publish models."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, open the dataset and model folders, publish the newest model."""
+        super().__init__('trainer_node', **kwargs)
+
+        def param(name, default, text):
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=text)).value
+        data_dir = param('dataset_dir', os.path.join(DEFAULT_ROOT, 'dataset'),
+                         "the trainer's own dataset folder (examples from /grasp/example)")
+        models_dir = param('models_dir', os.path.join(DEFAULT_ROOT, 'models'),
+                           'folder of model versions (vNNNN-full/adapt.safetensors)')
+        arch = param('architecture', 'cnn', 'network for FULL retraining: cnn or paper_mlp')
+        epochs = param('epochs', 0, 'training epochs of a FULL retrain (0 = recipe default)')
+        holdout = param('holdout', 0.25, 'fraction of examples held out to measure accuracy')
+        newest = param('adapt_newest', 20, 'examples an ADAPT request uses when it says 0')
+        initial = param('initial_model', '', 'model file to start from when models_dir '
+                        'is empty')
+        train_on_start = param('train_on_start', False, 'run a FULL retrain at start when '
+                               'there is no model yet')
+        self.store = DatasetStore(os.path.expanduser(data_dir))
+        self.versions = ModelVersions(os.path.expanduser(models_dir))
+        self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest)
+        self.stored = 0
+        self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)
+        self.create_subscription(GraspExample, '/grasp/example', self._on_example,
+                                 QoSProfile(depth=50),
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Retrain, '/trainer/retrain', self._on_retrain,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self._start_model(os.path.expanduser(initial) if initial else '')
+        if train_on_start and self.engine.current is None:
+            threading.Thread(target=self._train, args=(Retrain.Request.FULL, 0),
+                             daemon=True).start()
+
+    def _start_model(self, initial):
+        latest = self.versions.latest()
+        try:
+            if latest is not None:
+                info = self.engine.load_current(latest[1])
+                self._publish(latest[0], info.architecture, latest[1], info.metrics)
+            elif initial:
+                model, info = load_model_file(initial)
+                data = model_to_bytes(model, info)
+                self.engine.load_current(data)
+                self._publish(info.version or 'initial', info.architecture, data,
+                              info.metrics)
+        except ValueError as exc:
+            self.get_logger().error(f'no starting model: {exc}')
+
+    def _publish(self, version, arch, data, metrics):
+        msg = GraspModel()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.version = version
+        msg.architecture = arch
+        msg.class_names = list(self.engine.current[1].class_names)
+        msg.per_class_accuracy = [float(a) for a in metrics.get('per_class_accuracy', [])]
+        msg.num_examples = int(metrics.get('n_train', metrics.get('n', 0)) or 0)
+        msg.weights = data
+        msg.metrics_json = json.dumps(metrics, default=str)
+        self.model_pub.publish(msg)
+        self.get_logger().info(f'published model {version} ({arch}, {len(data)} bytes)')
+
+    def _on_example(self, msg):
+        try:
+            ex = store_example(self.store, msg)
+        except (ValueError, OSError) as exc:
+            self.get_logger().warning(f'example refused: {exc}')
+            return
+        self.stored += 1
+        self.get_logger().info(f'stored example {ex.grasp}/{ex.id}')
+
+    def _train(self, mode, newest):
+        """Train (worker thread); return (Outcome or None, message)."""
+        try:
+            if mode == Retrain.Request.FULL:
+                out = self.engine.full()
+            elif mode == Retrain.Request.ADAPT:
+                out = self.engine.adapt(newest)
+            else:
+                return None, f'unknown mode {mode} (0 = FULL, 1 = ADAPT)'
+        except RetrainError as exc:
+            current = self.engine.current[1].version if self.engine.current else 'none'
+            self.get_logger().error(f'retraining failed: {exc}; keeping model {current}')
+            return None, f'{exc}; keeping model {current}'
+        self._publish(out.version, out.architecture, out.data, out.metrics)
+        acc = out.metrics.get('accuracy')
+        acc_text = f'{acc:.3f}' if isinstance(acc, float) else 'not measured'
+        return out, (f'published {out.version} from {out.num_examples} examples in '
+                     f'{out.duration_s:.1f} s (accuracy {acc_text})')
+
+    def _on_retrain(self, request, response):
+        result = {}
+        worker = threading.Thread(
+            target=lambda: result.update(zip(('out', 'msg'),
+                                             self._train(request.mode, request.newest))),
+            daemon=True)
+        worker.start()
+        worker.join()
+        out = result.get('out')
+        response.success = out is not None
+        response.message = result.get('msg', 'training thread died')
+        if out is not None:
+            response.version = out.version
+            response.per_class_accuracy = [float(a) for a in out.per_class_accuracy]
+            response.duration_s = float(out.duration_s)
+        return response
+
+
+def main(args=None):
+    """Run the trainer node (multi-threaded: examples are stored while training runs)."""
+    rclpy.init(args=args)
+    node = TrainerNode()
+    executor = MultiThreadedExecutor(num_threads=3)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

@@ -1,0 +1,79 @@
+"""Models travel as safetensors bytes; pickle checkpoints are refused without running code."""
+
+import os
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from amph_perception.vision.classifier import GraspClassifier
+from amph_perception.vision.model_io import (load_model_file, model_from_bytes,
+                                             model_to_bytes, ModelInfo, save_model_file)
+from amph_perception.vision.models import build_model
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize('arch', ['cnn', 'paper_mlp'])
+def test_round_trip_gives_identical_outputs(arch):
+    torch.manual_seed(0)
+    model = build_model(arch).eval()
+    data = model_to_bytes(model, ModelInfo(arch, 'v0007-test', metrics={'accuracy': 0.5}))
+    loaded, info = model_from_bytes(data)
+    assert info.architecture == arch and info.version == 'v0007-test'
+    assert info.metrics['accuracy'] == 0.5
+    x = torch.randn(3, 3, 60, 80)
+    with torch.no_grad():
+        assert torch.equal(model(x), loaded(x))
+    clf = GraspClassifier.from_bytes(data)
+    img = np.random.default_rng(1).integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    pred = clf.predict(img)
+    assert abs(pred.posteriors.sum() - 1) < 1e-6 and pred.inference_ms > 0
+    assert pred.index == int(np.argmax(clf.posteriors([img])[0]))
+
+
+class _Evil:
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (open, (self.path, 'w'))
+
+
+def test_pickle_checkpoints_are_refused_and_run_no_code(tmp_path):
+    marker = tmp_path / 'pwned'
+    evil = tmp_path / 'evil.pt'
+    with open(evil, 'wb') as f:
+        pickle.dump(_Evil(str(marker)), f)
+    with pytest.raises(ValueError, match='pickle'):
+        load_model_file(evil)
+    assert not marker.exists()
+    zipped = tmp_path / 'torch.pt'
+    torch.save(build_model('cnn').state_dict(), zipped)
+    with pytest.raises(ValueError, match='pickle'):
+        load_model_file(zipped)
+
+
+def test_invalid_models_are_refused(tmp_path):
+    model = build_model('cnn')
+    data = model_to_bytes(model, ModelInfo('cnn', 'v1'))
+    with pytest.raises(ValueError, match='safetensors'):
+        model_from_bytes(b'garbage-garbage-garbage')
+    with pytest.raises(ValueError):
+        model_from_bytes(data[:len(data) // 2])
+    # Weights of one architecture labelled as the other.
+    mlp = model_to_bytes(build_model('paper_mlp'), ModelInfo('paper_mlp', 'v2'))
+    relabelled = mlp.replace(b'"paper_mlp"', b'"cnn"      ', 1)
+    with pytest.raises(ValueError, match='do not fit'):
+        model_from_bytes(relabelled)
+    with pytest.raises(ValueError, match='no such file'):
+        load_model_file(tmp_path / 'none.safetensors')
+
+
+def test_save_is_atomic_and_replaces(tmp_path):
+    path = tmp_path / 'm.pt'
+    save_model_file(path, build_model('cnn'), ModelInfo('cnn', 'a'))
+    save_model_file(path, build_model('cnn'), ModelInfo('cnn', 'b'))
+    assert load_model_file(path)[1].version == 'b'
+    assert os.listdir(tmp_path) == ['m.pt']
