@@ -8,6 +8,7 @@ with pytest-qt), the real hand controller, the example collector and dataset rec
 and a synthetic palm camera publishing a distinct 80x60 frame at 20 Hz.
 """
 
+import json
 import os
 import threading
 
@@ -17,7 +18,9 @@ from amph_common import GRASPS  # noqa: E402
 from amph_control.gui_node import OperatorGui  # noqa: E402
 from amph_control.hand_controller_node import HandControllerNode  # noqa: E402
 from amph_control.postures import default_path, load_postures  # noqa: E402
-from amph_msgs.msg import GraspLabel, HandStatus  # noqa: E402
+from amph_msgs.msg import HandStatus  # noqa: E402
+from amph_perception.dataset_recorder_node import DatasetRecorderNode  # noqa: E402
+from amph_perception.example_collector_node import ExampleCollectorNode  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from PySide6.QtCore import Qt  # noqa: E402
@@ -83,32 +86,11 @@ class Observer(Node):
             return len(self.statuses)
 
 
-class MinimalCollector(Node):
-    """Stand-in collector + recorder: the newest frame under DIR/<grasp>/<n>.png per label."""
-
-    def __init__(self, context, folder):
-        super().__init__('test_minimal_collector', context=context)
-        self.folder = folder
-        self.frame = None
-        self.count = 0
-        self.create_subscription(Image, '/camera/image_raw', self._image,
-                                 qos_profile_sensor_data)
-        self.create_subscription(GraspLabel, '/grasp/label', self._label, QoSProfile(depth=10))
-
-    def _image(self, msg):
-        self.frame = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.width, 3)
-
-    def _label(self, msg):
-        if self.frame is None:
-            return
-        os.makedirs(os.path.join(self.folder, msg.grasp), exist_ok=True)
-        self.count += 1
-        cv2.imwrite(os.path.join(self.folder, msg.grasp, f'{self.count:05d}.png'),
-                    self.frame[:, :, ::-1])
-
-
 def make_collectors(context, folder):
-    return [MinimalCollector(context, folder)]
+    """The real example collector and dataset recorder (amph_perception)."""
+    recorder = DatasetRecorderNode(context=context, parameter_overrides=[
+        rclpy.parameter.Parameter('dataset_dir', value=folder)])
+    return [ExampleCollectorNode(context=context), recorder]
 
 
 def fast_postures(folder, factor=5.0):
@@ -194,6 +176,13 @@ def test_grasp_buttons_store_ten_examples_each_and_execute_the_grasp(qtbot, syst
             assert obs.since(mark)[-1].active_grasp == grasp
     counts = {g: len(stored(data_dir, g)) for g in GRASPS}
     assert counts == {g: PRESSES for g in GRASPS}
+    for grasp in GRASPS:                       # each example is a camera frame, from the GUI
+        for name in stored(data_dir, grasp):
+            bgr = cv2.imread(os.path.join(data_dir, grasp, name))
+            assert bgr.shape == (60, 80, 3) and (bgr[:, :, 0] == 128).all()
+            with open(os.path.join(data_dir, grasp, name[:-4] + '.json')) as stream:
+                meta = json.load(stream)
+            assert meta['source'] == 'gui' and meta['frame_id'] == 'palm_camera'
     qtbot.waitUntil(lambda: f'holding {GRASPS[-1]}' in gui.window.status.text(),
                     timeout=WAIT_MS)
 
