@@ -168,7 +168,10 @@ class HandController:
         return None
 
     def command(self, action, grasp='', source='', now=0.0):
-        """Apply one command (an ACTIONS name or HandCommand constant); error string or None."""
+        """Apply one command, given as an ACTIONS name or HandCommand constant.
+
+        Returns an error string for bad input, else None.
+        """
         if isinstance(action, int) and not isinstance(action, bool):
             if not 0 <= action < len(ACTIONS):
                 return self._refuse(f'unknown action {action}', source)

@@ -169,4 +169,3 @@ def main(args=None):
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
-

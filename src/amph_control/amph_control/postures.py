@@ -48,7 +48,7 @@ class PostureTable:
         return str(name).strip().lower() in self.postures
 
     def names(self):
-        """Return the posture names (open and the grasps, plus any extra)."""
+        """Return every posture name: open, the grasps and any extra."""
         return tuple(self.postures)
 
     def clamp(self, targets):

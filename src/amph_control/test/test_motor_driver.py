@@ -3,7 +3,7 @@
 import math
 import os
 
-from amph_control.mock_hand import bridge_output, FirstOrderMotor, MockHand
+from amph_control.mock_hand import FirstOrderMotor, MockHand
 from amph_control.motor_driver import (HardwareError, load_pin_map, make_pin_factory,
                                        MotorDriver, parse_pin_map, PinMapError)
 from amph_control.postures import load_postures, MOTOR_NAMES
@@ -17,7 +17,7 @@ DT = 0.005
 
 
 def enable_wiring():
-    """The default map with PWM on the L293D enable pins of index and middle (BCM 2, 3)."""
+    """Return the default map plus L293D enable pins for index and middle (BCM 2, 3)."""
     with open(PINS, encoding='utf-8') as stream:
         data = yaml.safe_load(stream)
     data['motors']['index_flex']['enable'] = 2
