@@ -44,22 +44,24 @@ def test_decisions_every_increment_follow_the_gesture(model):
 
 
 def test_gap_in_sequence_goes_to_rest_and_never_closes(model):
-    fist = SyntheticSource('fist:2', seed=3, loop=False).samples
+    fist = SyntheticSource('rest:1,fist:2', seed=3, loop=False).samples
     dec = StreamDecoder(model, gap_timeout_s=0.25)
     tracker = GestureTracker()
     cmds = []
-    for d in feed(dec, fist[:200]):
+    for d in feed(dec, fist[:400]):
         cmds.append(tracker.update(d)[1])
     assert cmds.count('close') == 1
     # 100 samples (0.5 s) lost, then the fist goes on
-    after = feed(dec, fist[300:], seq0=300)
+    after = feed(dec, fist[500:], seq0=500)
     assert after[0].gesture == 'rest' and after[0].reason == 'gap'
     assert dec.counts['missing'] == 1
     changed, cmd = tracker.update(after[0])
     assert changed and cmd is None
     # a fresh full window is needed before the next decision: none within 39 samples
-    assert after[1].stamp >= (300 + 39) / 200.0 - 1e-9
+    assert after[1].stamp >= (500 + 39) / 200.0 - 1e-9
     assert after[1].gesture == 'fist'
+    # the fist seen again after the gap does not close the hand
+    assert [tracker.update(d)[1] for d in after[1:]] == [None] * (len(after) - 1)
 
 
 def test_silent_stream_times_out_to_rest(model):
@@ -122,10 +124,14 @@ def test_majority_vote_smooths_single_outliers(model):
 
 def test_tracker_commands_on_transition_only():
     tr = GestureTracker(parse_command_map('fist:close, spread:open'))
-    seq = ['rest', 'fist', 'fist', 'rest', 'spread', 'wave_in', 'fist']
+    seq = ['fist', 'rest', 'fist', 'fist', 'rest', 'spread', 'wave_in', 'fist']
     cmds = [tr.update(Decision(g, 0.9, 0.0))[1] for g in seq]
-    assert cmds == [None, 'close', None, None, 'open', None, 'close']
+    # nothing before the first rest (start-up disarmed), then on every transition
+    assert cmds == [None, None, 'close', None, None, 'open', None, 'close']
+    tr.disarm()
+    assert tr.update(Decision('spread', 1, 0))[1] is None
     swapped = GestureTracker(parse_command_map('wave_in:close,wave_out:open'))
+    swapped.update(Decision('rest', 1, 0))
     assert swapped.update(Decision('fist', 1, 0))[1] is None
     assert swapped.update(Decision('wave_in', 1, 0))[1] == 'close'
 

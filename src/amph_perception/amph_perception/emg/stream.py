@@ -193,18 +193,33 @@ class StreamDecoder:
 
 
 class GestureTracker:
-    """On-change gesture events and hand commands on the transition into mapped gestures."""
+    """On-change gesture events and hand commands on the transition into mapped gestures.
+
+    Commands need the tracker to be armed: by a rest decided from a real window. Start-up,
+    stream gaps, time-outs and calibrations disarm it, so a gesture that was (or seems to
+    be) held across one of them never commands the hand until the wearer relaxed once.
+    """
 
     def __init__(self, commands=None):
         """`commands` maps gesture -> 'open'|'close' (default fist->close, spread->open)."""
         self.commands = dict(DEFAULT_COMMANDS if commands is None else commands)
         self.current = None
+        self.armed = False
+
+    def disarm(self):
+        """Suppress commands until the next real rest."""
+        self.armed = False
 
     def update(self, decision):
         """Return (changed, command or None) for one Decision."""
-        if decision.gesture == self.current:
-            return False, None
+        changed = decision.gesture != self.current
         self.current = decision.gesture
         if decision.reason != 'window':
-            return True, None        # gaps and time-outs never command the hand
-        return True, self.commands.get(decision.gesture)
+            self.armed = False       # gaps and time-outs never command the hand
+            return changed, None
+        if decision.gesture == 'rest':
+            self.armed = True
+            return changed, None
+        if changed and self.armed:
+            return True, self.commands.get(decision.gesture)
+        return changed, None

@@ -1,0 +1,134 @@
+"""Real rclpy nodes: replayed EMG -> gesture node -> /emg/gesture and /hand/command."""
+
+import threading
+import time
+
+from amph_msgs.msg import EmgSamples, Gesture, HandCommand
+from amph_msgs.srv import Calibrate
+import pytest
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+
+from amph_perception.emg.dataset import default_data_dir
+from amph_perception.emg_source_node import EmgSourceNode
+from amph_perception.gesture_node import GestureNode
+
+
+def wait_for(cond, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return cond()
+
+
+class Harness:
+    """One context, an executor thread, and a listener node recording the outputs."""
+
+    def __init__(self):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=self.ctx)
+        self.listener = Node('listener', context=self.ctx)
+        self.gestures, self.commands = [], []
+        self.listener.create_subscription(Gesture, '/emg/gesture', self.gestures.append,
+                                          QoSProfile(depth=10))
+        self.listener.create_subscription(HandCommand, '/hand/command', self.commands.append,
+                                          QoSProfile(depth=10))
+        self.raw = self.listener.create_publisher(EmgSamples, '/emg/raw',
+                                                  qos_profile_sensor_data)
+        self.nodes = [self.listener]
+        self.executor.add_node(self.listener)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def close(self):
+        self.executor.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+        self.thread.join(timeout=5)
+
+
+@pytest.fixture
+def harness():
+    h = Harness()
+    yield h
+    h.close()
+
+
+def gesture_node(h, **params):
+    base = {'train_data': default_data_dir(), 'train_repetitions': '1,2'}
+    base.update(params)
+    return h.add(GestureNode(context=h.ctx, parameter_overrides=[
+        Parameter(k, value=v) for k, v in base.items()]))
+
+
+def source_node(h, **params):
+    return h.add(EmgSourceNode(context=h.ctx, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()]))
+
+
+def test_replayed_fist_closes_and_spread_opens(harness):
+    gesture_node(harness)
+    source_node(harness, source='replay', repetition=0, loop=False,
+                script='rest:0.8,fist:1.0,rest:0.8,spread:1.0,rest:0.5')
+    assert wait_for(lambda: len(harness.commands) >= 2, 12.0), harness.gestures
+    names = [g.name for g in harness.gestures]
+    assert names[:2] == ['rest', 'fist']
+    assert 'spread' in names
+    assert all(a != b for a, b in zip(names, names[1:]))        # on change only
+    assert all(0.0 <= g.confidence <= 1.0 for g in harness.gestures)
+    assert all(g.gesture == ['rest', 'fist', 'spread', 'wave_in', 'wave_out',
+                             'tap'].index(g.name) for g in harness.gestures)
+    actions = [c.action for c in harness.commands]
+    assert actions[:2] == [HandCommand.CLOSE, HandCommand.OPEN]
+    assert all(c.source == 'emg' for c in harness.commands)
+    # the replay ended: the silent stream times out to rest
+    assert wait_for(lambda: harness.gestures[-1].name == 'rest', 3.0)
+
+
+def test_bad_messages_are_skipped_and_silence_never_closes(harness):
+    node = gesture_node(harness, command_map='spread:close')
+    msg = EmgSamples(sample_rate_hz=200.0, channel_count=7, data=[0.0] * 35)
+    harness.raw.publish(msg)
+    msg = EmgSamples(sample_rate_hz=200.0, channel_count=8, data=[float('nan')] * 40)
+    harness.raw.publish(msg)
+    msg = EmgSamples(sample_rate_hz=200.0, channel_count=8, data=[1.0] * 13)
+    harness.raw.publish(msg)
+    assert wait_for(lambda: node.decoder.counts['nan'] >= 1, 5.0)
+    assert harness.gestures == [] and harness.commands == []
+    # the mapping parameter: spread now closes, fist does nothing
+    source_node(harness, source='replay', repetition=2, loop=False,
+                script='rest:0.8,fist:0.8,rest:0.8,spread:0.8')
+    assert wait_for(lambda: len(harness.commands) >= 1, 10.0)
+    assert wait_for(lambda: harness.gestures[-1].name == 'rest', 5.0)
+    assert [c.action for c in harness.commands] == [HandCommand.CLOSE]
+    assert 'fist' in [g.name for g in harness.gestures]
+
+
+def test_calibrate_service_realigns_a_reversed_band(harness):
+    node = gesture_node(harness, calibration_settle_s=0.3)
+    source_node(harness, source='replay', repetition=3, script='fist:3.0')
+    client = harness.listener.create_client(Calibrate, '/emg/calibrate')
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(Calibrate.Request(gestures=['fist'], seconds_per_gesture=1.0,
+                                                 realign_only=True))
+    assert wait_for(future.done, 10.0)
+    res = future.result()
+    assert res.success, res.message
+    assert 'reversed' in res.message and res.accuracy >= 0.9
+    assert node.model.alignment['flip'] is True
+    assert harness.commands == []          # no command while calibrating or held after
+    bad = client.call_async(Calibrate.Request(gestures=['rest'], realign_only=True))
+    assert wait_for(bad.done, 5.0)
+    assert not bad.result().success and 'active gesture' in bad.result().message
