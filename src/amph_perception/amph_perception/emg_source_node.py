@@ -1,7 +1,7 @@
 """EMG source node: raw 8-channel sEMG on /emg/raw from a replay, a synthetic band or a Myo.
 
-    ros2 run amph_perception emg_source --ros-args -p source:=replay \\
-        -p script:="rest:2,fist:1.5,rest:2,spread:1.5"
+    ros2 run amph_perception emg_source --ros-args -p source:=replay
+        -p script:="rest:2,fist:1.5,rest:2,spread:1.5"   (one line)
 
 Publishes amph_msgs/EmgSamples in chunks of `chunk_size` samples, paced in real time at the
 source's rate (200 Hz); the header stamp is the first sample's time and `sequence` the
