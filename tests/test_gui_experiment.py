@@ -87,7 +87,7 @@ class Observer(Node):
 
 
 def make_collectors(context, folder):
-    """The real example collector and dataset recorder (amph_perception)."""
+    """Return the real example collector and dataset recorder nodes (amph_perception)."""
     recorder = DatasetRecorderNode(context=context, parameter_overrides=[
         rclpy.parameter.Parameter('dataset_dir', value=folder)])
     return [ExampleCollectorNode(context=context), recorder]

@@ -73,7 +73,7 @@ def test_actions_and_text():
 
 def test_status_lines_only_on_change_and_refusals_shown():
     p = GuiPresenter()
-    assert 'no status' in p.status_text()
+    assert 'waiting for the hand controller' in p.status_text()
     text, line = p.status_received('powered_down', '', 'gui', 'Motors are off; refused the '
                                    'pinch grasp: send OPEN first.', False)
     assert 'powered down' in text and 'motors off' in text

@@ -196,7 +196,7 @@ class GuiPresenter:
     def status_text(self):
         """Return the one-line hand state shown under the camera view."""
         if self.status is None:
-            return 'Hand: no status yet (is the hand controller running?)'
+            return "Hand: waiting for the hand controller's status"
         st = self.status
         text = 'Hand: ' + (st['state'].replace('_', ' ') or 'unknown')
         if st['active_grasp']:
