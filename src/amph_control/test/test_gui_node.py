@@ -182,6 +182,7 @@ def test_open_stop_power_down_buttons_publish_their_commands(qtbot, gui, ros):
         assert rec.commands[-1].action == action and rec.commands[-1].source == 'gui'
         assert rec.count(rec.labels) == labels      # no label for these
     assert 'power down' in gui.window.feedback_text()
+    assert 'listens' not in gui.window.feedback_text()     # the recorder listens to both
 
 
 def test_text_box_sends_the_sentence_to_nlu(qtbot, gui, ros):
