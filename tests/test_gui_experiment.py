@@ -5,7 +5,10 @@ and execute that grasp each time; STOP and POWER DOWN must reach the hand contro
 
 Live nodes in this process (one isolated ROS domain): the operator GUI (offscreen, clicked
 with pytest-qt), the real hand controller, the example collector and dataset recorder,
-and a synthetic palm camera publishing a distinct 80x60 frame at 20 Hz.
+and a synthetic palm camera publishing a distinct 80x60 frame at 20 Hz. The controller
+runs the installed posture table with every ramp five times faster, so that the sixty
+presses take seconds; the buttons are pressed round robin, so every press moves the hand
+to a new posture (a real execution, checked on /hand/setpoints).
 """
 
 import json
