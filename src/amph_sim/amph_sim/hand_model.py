@@ -1,0 +1,235 @@
+"""Geometry of the simulated hand and the generator of urdf/amph_hand.urdf (no pybullet).
+
+Frame of the palm (the URDF base link): origin at the wrist centre, +z along the fingers
+(distal), +x out of the palm (palmar, the grasp direction), +y towards the thumb (a right
+hand). Every finger flexes by a positive rotation about its joint's +y axis, which swings
+the finger from +z towards +x (into the palm).
+
+Segment lengths follow adult hand proportions: Buchholz, Armstrong & Goldstein (1992),
+"Anthropometric data for describing the kinematics of the human hand", Ergonomics 35(3),
+261-273, Table 1 (segment length / hand length), scaled to a hand length of 0.19 m (about
+the 50th percentile adult male). Joint limits are the usual active ranges of motion
+(MCP 0-90 deg, PIP 0-110 deg, DIP 0-80 deg; thumb MCP 0-60 deg, IP 0-80 deg; American
+Academy of Orthopaedic Surgeons, "Joint Motion: Method of Measuring and Recording", 1965).
+Links are solid cylinders of a 3D-printed-part density; masses and inertias follow from
+their volumes. Run `python -m amph_sim.hand_model > urdf/amph_hand.urdf` to regenerate.
+"""
+
+import math
+
+HAND_LENGTH = 0.19            # m, wrist crease to middle fingertip
+DENSITY = 1100.0              # kg/m^3, printed PLA at partial infill (close to tissue)
+PALM_SIZE = (0.030, 0.084, 0.088)   # x (thickness), y (breadth), z (length) in m
+PALM_MASS = 0.30              # kg: printed palm with six gear motors and the electronics
+
+# Buchholz et al. (1992) ratios of segment length to hand length.
+FINGER_RATIOS = {
+    'index': (0.463, 0.245, 0.143, 0.097),
+    'middle': (0.446, 0.266, 0.170, 0.108),
+    'ring': (0.421, 0.244, 0.165, 0.107),
+    'little': (0.414, 0.204, 0.117, 0.093),
+}
+THUMB_RATIOS = (0.251, 0.196, 0.158)        # metacarpal, proximal, distal
+FINGER_Y = {'index': 0.029, 'middle': 0.009, 'ring': -0.011, 'little': -0.030}
+FINGER_RADIUS = {'index': 0.0095, 'middle': 0.0095, 'ring': 0.009, 'little': 0.008}
+THUMB_RADIUS = 0.0105
+FINGERS = ('index', 'middle', 'ring', 'little')
+PHALANGES = ('proximal', 'intermediate', 'distal')
+FINGER_JOINTS = ('mcp', 'pip', 'dip')
+FINGER_LIMITS = (math.radians(90), math.radians(110), math.radians(80))
+THUMB_LIMITS = (math.radians(60), math.radians(80))
+THUMB_ROTATION_LIMIT = 1.6    # rad, matches amph_control's posture limits
+# Thumb carpometacarpal joint on the palm and the metacarpal's direction at rotation 0
+# (beside the index, in the plane of the palm); the rotation joint turns it about -z
+# (opposition swings it in front of the palm).
+THUMB_CMC = (0.012, 0.036, 0.018)
+THUMB_DIRECTION = (0.15, 0.62, 1.0)
+CAMERA_XYZ = (0.017, 0.0, 0.012)
+CAMERA_TILT = math.radians(50)   # optical axis tilted from +x towards the fingers
+
+
+def finger_joint_names(finger):
+    """Return the three flexion joints of `finger`, proximal first."""
+    return tuple(f'{finger}_{j}' for j in FINGER_JOINTS)
+
+
+#: Flexion joints on each tendon, proximal first, in MOTOR_NAMES order (minus rotation).
+TENDON_JOINTS = {
+    'thumb_flex': ('thumb_mcp', 'thumb_ip'),
+    'index_flex': finger_joint_names('index'),
+    'middle_flex': finger_joint_names('middle'),
+    'ring_flex': finger_joint_names('ring'),
+    'little_flex': finger_joint_names('little'),
+}
+ROTATION_JOINT = 'thumb_rotation'
+ALL_JOINTS = (ROTATION_JOINT,) + tuple(j for js in TENDON_JOINTS.values() for j in js)
+
+
+def _normalize(v):
+    n = math.sqrt(sum(c * c for c in v))
+    return tuple(c / n for c in v)
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a, b):
+    return sum(x * y for x, y in zip(a, b))
+
+
+def matrix_to_rpy(m):
+    """Return URDF roll, pitch, yaw of a rotation matrix (rows of tuples), R = Rz Ry Rx."""
+    pitch = math.asin(max(-1.0, min(1.0, -m[2][0])))
+    if abs(m[2][0]) < 0.999999:
+        roll = math.atan2(m[2][1], m[2][2])
+        yaw = math.atan2(m[1][0], m[0][0])
+    else:
+        roll = math.atan2(-m[1][2], m[1][1])
+        yaw = 0.0
+    return roll, pitch, yaw
+
+
+def thumb_frame():
+    """Rotation (columns x, y, z) of the thumb's frame at rotation 0, in the palm frame.
+
+    z along the metacarpal, x towards the index (the side flexion moves the tip to), y the
+    flexion axis.
+    """
+    z = _normalize(THUMB_DIRECTION)
+    towards = (0.3, -1.0, 0.0)
+    x = _normalize(tuple(t - _dot(towards, z) * c for t, c in zip(towards, z)))
+    y = _cross(z, x)
+    return tuple(tuple(col[i] for col in (x, y, z)) for i in range(3))
+
+
+def camera_frame():
+    """Rotation (columns x, y, z) of the camera: x optical axis, z image up (the thumb)."""
+    x = (math.cos(CAMERA_TILT), 0.0, math.sin(CAMERA_TILT))
+    z = (0.0, 1.0, 0.0)
+    y = _cross(z, x)
+    return tuple(tuple(col[i] for col in (x, y, z)) for i in range(3))
+
+
+def cylinder_inertia(radius, length):
+    """Return mass, ixx, iyy, izz of a solid cylinder along z (DENSITY)."""
+    mass = DENSITY * math.pi * radius ** 2 * length
+    ixx = mass * (3 * radius ** 2 + length ** 2) / 12
+    return mass, ixx, ixx, mass * radius ** 2 / 2
+
+
+def _f(v):
+    return ' '.join(f'{c:.6g}' for c in v)
+
+
+def _inertial(mass, com, ixx, iyy, izz):
+    return (f'    <inertial>\n      <origin xyz="{_f(com)}" rpy="0 0 0"/>\n'
+            f'      <mass value="{mass:.6g}"/>\n'
+            f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" '
+            f'izz="{izz:.6g}"/>\n    </inertial>\n')
+
+
+def _cylinder_link(name, radius, length, material, tip=False):
+    mass, ixx, iyy, izz = cylinder_inertia(radius, length)
+    centre = (0.0, 0.0, length / 2)
+    geometry = f'<cylinder radius="{radius:.6g}" length="{length:.6g}"/>'
+    parts = [f'  <link name="{name}">\n', _inertial(mass, centre, ixx, iyy, izz)]
+    shapes = [(centre, geometry)]
+    if tip:
+        shapes.append(((0.0, 0.0, length), f'<sphere radius="{radius:.6g}"/>'))
+    for origin, geom in shapes:
+        parts.append(f'    <visual>\n      <origin xyz="{_f(origin)}" rpy="0 0 0"/>\n'
+                     f'      <geometry>{geom}</geometry>\n'
+                     f'      <material name="{material}"/>\n    </visual>\n')
+        parts.append(f'    <collision>\n      <origin xyz="{_f(origin)}" rpy="0 0 0"/>\n'
+                     f'      <geometry>{geom}</geometry>\n    </collision>\n')
+    parts.append('  </link>\n')
+    return ''.join(parts)
+
+
+def _joint(name, parent, child, xyz, rpy=(0.0, 0.0, 0.0), axis=(0, 1, 0), upper=None,
+           kind='revolute', effort=2.0, velocity=10.0, damping=0.0005):
+    text = (f'  <joint name="{name}" type="{kind}">\n    <parent link="{parent}"/>\n'
+            f'    <child link="{child}"/>\n    <origin xyz="{_f(xyz)}" rpy="{_f(rpy)}"/>\n')
+    if kind == 'revolute':
+        text += (f'    <axis xyz="{_f(axis)}"/>\n'
+                 f'    <limit lower="0" upper="{upper:.6g}" effort="{effort}" '
+                 f'velocity="{velocity}"/>\n'
+                 f'    <dynamics damping="{damping}" friction="0"/>\n')
+    return text + '  </joint>\n'
+
+
+def finger_lengths(finger):
+    """Return the metacarpal and three phalanx lengths (m) of `finger`."""
+    return tuple(r * HAND_LENGTH for r in FINGER_RATIOS[finger])
+
+
+def thumb_lengths():
+    """Return the thumb's metacarpal, proximal and distal lengths (m)."""
+    return tuple(r * HAND_LENGTH for r in THUMB_RATIOS)
+
+
+def generate_urdf():
+    """Return the hand's URDF as a string."""
+    out = ['<?xml version="1.0"?>\n',
+           '<!-- Generated by `python -m amph_sim.hand_model`; edit that module, not this '
+           'file.\n     Tendon-driven prosthetic hand of Esponda & Howard (2018): palm, four '
+           'fingers with\n     three flexion joints each, a thumb with an opposition '
+           '(rotation) joint and two\n     flexion joints, a palm camera. Segment lengths: '
+           'Buchholz, Armstrong & Goldstein\n     (1992) Ergonomics 35(3) 261-273, hand '
+           f'length {HAND_LENGTH} m. -->\n',
+           '<robot name="amph_hand">\n',
+           '  <material name="shell"><color rgba="0.86 0.84 0.80 1"/></material>\n',
+           '  <material name="finger"><color rgba="0.30 0.32 0.36 1"/></material>\n',
+           '  <material name="lens"><color rgba="0.05 0.05 0.05 1"/></material>\n']
+    px, py, pz = PALM_SIZE
+    ixx = PALM_MASS * (py ** 2 + pz ** 2) / 12
+    iyy = PALM_MASS * (px ** 2 + pz ** 2) / 12
+    izz = PALM_MASS * (px ** 2 + py ** 2) / 12
+    box = f'<box size="{_f(PALM_SIZE)}"/>'
+    centre = (0.0, 0.0, pz / 2)
+    out.append('  <link name="palm">\n' + _inertial(PALM_MASS, centre, ixx, iyy, izz)
+               + f'    <visual>\n      <origin xyz="{_f(centre)}" rpy="0 0 0"/>\n'
+               f'      <geometry>{box}</geometry>\n      <material name="shell"/>\n'
+               f'    </visual>\n    <collision>\n      <origin xyz="{_f(centre)}" '
+               f'rpy="0 0 0"/>\n      <geometry>{box}</geometry>\n    </collision>\n'
+               '  </link>\n')
+    for finger in FINGERS:
+        meta, *phalanges = finger_lengths(finger)
+        radius = FINGER_RADIUS[finger]
+        parent = 'palm'
+        origin = (0.004, FINGER_Y[finger], meta)
+        for i, (phalanx, length) in enumerate(zip(PHALANGES, phalanges)):
+            link = f'{finger}_{phalanx}'
+            out.append(_cylinder_link(link, radius, length, 'finger', tip=(i == 2)))
+            out.append(_joint(finger_joint_names(finger)[i], parent, link, origin,
+                              upper=FINGER_LIMITS[i]))
+            parent, origin = link, (0.0, 0.0, length)
+    meta, proximal, distal = thumb_lengths()
+    frame = thumb_frame()
+    axis = tuple(-frame[2][i] for i in range(3))   # palm -z in the thumb frame (R^T col)
+    out.append(_cylinder_link('thumb_metacarpal', THUMB_RADIUS, meta, 'finger'))
+    out.append(_joint(ROTATION_JOINT, 'palm', 'thumb_metacarpal', THUMB_CMC,
+                      rpy=matrix_to_rpy(frame), axis=axis, upper=THUMB_ROTATION_LIMIT,
+                      effort=1.0, damping=0.002))
+    out.append(_cylinder_link('thumb_proximal', THUMB_RADIUS, proximal, 'finger'))
+    out.append(_joint('thumb_mcp', 'thumb_metacarpal', 'thumb_proximal', (0, 0, meta),
+                      upper=THUMB_LIMITS[0]))
+    out.append(_cylinder_link('thumb_distal', THUMB_RADIUS, distal, 'finger', tip=True))
+    out.append(_joint('thumb_ip', 'thumb_proximal', 'thumb_distal', (0, 0, proximal),
+                      upper=THUMB_LIMITS[1]))
+    # Camera: x is the optical axis, z the image's up direction (ROS body convention).
+    mass, cxx, cyy, czz = cylinder_inertia(0.006, 0.008)
+    out.append('  <link name="palm_camera">\n'
+               + _inertial(mass, (0, 0, 0), cxx, cyy, czz)
+               + '    <visual>\n      <origin xyz="0 0 0" rpy="0 1.5708 0"/>\n'
+               '      <geometry><cylinder radius="0.006" length="0.008"/></geometry>\n'
+               '      <material name="lens"/>\n    </visual>\n  </link>\n')
+    out.append(_joint('palm_camera_joint', 'palm', 'palm_camera', CAMERA_XYZ,
+                      rpy=matrix_to_rpy(camera_frame()), kind='fixed'))
+    out.append('</robot>\n')
+    return ''.join(out)
+
+
+if __name__ == '__main__':
+    print(generate_urdf(), end='')

@@ -1,0 +1,79 @@
+"""`render_dataset`: palm-camera images of the seven YCB objects, labelled with grasps.
+
+    ros2 run amph_sim render_dataset --out DIR --per-object N --seed S [--json]
+
+Writes DIR/<grasp>/<object>_<k>.png with a DIR/<grasp>/<object>_<k>.json sidecar naming
+the object; the same seed gives the same images.
+"""
+
+import argparse
+import json
+import sys
+import time
+
+from amph_sim.objects import OBJECT_NAMES
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog='render_dataset', description=__doc__.split('\n')[0])
+    parser.add_argument('--out', required=True, help='output directory')
+    parser.add_argument('--per-object', type=int, default=120, help='images per object')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the random scenes')
+    parser.add_argument('--width', type=int, default=160, help='image width (px)')
+    parser.add_argument('--height', type=int, default=120, help='image height (px)')
+    parser.add_argument('--objects', default=','.join(OBJECT_NAMES),
+                        help='comma-separated YCB names (default: all seven)')
+    parser.add_argument('--json', action='store_true', help='print a JSON summary')
+    return parser
+
+
+def main(argv=None):
+    """Entry point; exit code 0 on success, 2 with one line on bad input."""
+    args = _parser().parse_args(argv)
+    names = [n.strip() for n in args.objects.split(',') if n.strip()]
+    unknown = [n for n in names if n not in OBJECT_NAMES]
+    error = None
+    if unknown:
+        error = f'unknown object {unknown[0]!r}; valid: {", ".join(OBJECT_NAMES)}'
+    elif not names:
+        error = 'no objects given'
+    elif args.per_object < 1:
+        error = f'--per-object must be >= 1, got {args.per_object}'
+    elif not (8 <= args.width <= 2048 and 8 <= args.height <= 2048):
+        error = f'image size must be 8..2048 px, got {args.width}x{args.height}'
+    if error:
+        print(f'render_dataset: {error}', file=sys.stderr)
+        return 2
+    from amph_sim.dataset import render_dataset
+    from amph_sim.world import World
+    start = time.monotonic()
+    try:
+        world = World(collision=False)
+    except Exception as exc:  # pybullet failing to start is an environment problem
+        print(f'render_dataset: cannot start pybullet: {exc}', file=sys.stderr)
+        return 1
+    try:
+        records = render_dataset(world, args.out, args.per_object, args.seed,
+                                 width=args.width, height=args.height, names=names)
+    except OSError as exc:
+        print(f'render_dataset: cannot write to {args.out}: {exc.strerror or exc}',
+              file=sys.stderr)
+        return 1
+    finally:
+        world.close()
+    elapsed = time.monotonic() - start
+    per_grasp = {}
+    for record in records:
+        per_grasp[record['grasp']] = per_grasp.get(record['grasp'], 0) + 1
+    summary = dict(out=args.out, images=len(records), per_grasp=per_grasp, seed=args.seed,
+                   width=args.width, height=args.height, seconds=round(elapsed, 2),
+                   images_per_second=round(len(records) / max(elapsed, 1e-9), 1))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f'{len(records)} images in {elapsed:.1f} s -> {args.out} ({per_grasp})')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

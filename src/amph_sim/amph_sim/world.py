@@ -1,0 +1,352 @@
+"""The PyBullet world: the tendon-driven hand, a stand with one YCB object, the palm camera.
+
+No rclpy: the simulator node, grasp_trial and render_dataset all build on World.
+The hand hangs in a "handshake" pose (palm facing world +x, thumb up, fingers towards
+world -y), held by a fixed constraint that grasp trials move to lift and shake. Objects
+stand upright on a thin stand in front of the palm. Physics 240 Hz by default.
+"""
+
+import contextlib
+import math
+import os
+import random
+
+import numpy as np
+import pybullet as pb
+
+from amph_control.postures import MOTOR_NAMES
+
+from amph_sim import hand_model, objects
+from amph_sim.tendon import TendonHand
+
+#: Where the palm frame sits in the world, and its axes (palm x, y, z in world coords).
+HAND_POSITION = (0.0, 0.0, 0.45)
+HAND_AXES = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
+#: Point of the palm frame that objects are offered to: on the palm's surface (x), between
+#: the index and ring fingers (y), at the proximal phalanges (z). Objects are placed with
+#: their near face GRASP_GAP in front of it.
+GRASP_CENTRE = (0.015, 0.0, 0.10)
+GRASP_GAP = 0.006
+STAND_SIZE = 0.012
+FINGER_FRICTION = 1.2
+CAMERA_FOV = 75.0
+
+
+def _matrix_to_quaternion(cols):
+    (xx, xy, xz), (yx, yy, yz), (zx, zy, zz) = cols
+    m = ((xx, yx, zx), (xy, yy, zy), (xz, yz, zz))
+    trace = m[0][0] + m[1][1] + m[2][2]
+    if trace > 0:
+        s = 0.5 / math.sqrt(trace + 1.0)
+        return ((m[2][1] - m[1][2]) * s, (m[0][2] - m[2][0]) * s, (m[1][0] - m[0][1]) * s,
+                0.25 / s)
+    i = max(range(3), key=lambda k: m[k][k])
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * math.sqrt(1.0 + m[i][i] - m[j][j] - m[k][k])
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = 0.25 * s
+    q[j] = (m[j][i] + m[i][j]) / s
+    q[k] = (m[k][i] + m[i][k]) / s
+    q[3] = (m[k][j] - m[j][k]) / s
+    return tuple(q)
+
+
+HAND_ORIENTATION = _matrix_to_quaternion(HAND_AXES)
+
+
+def hand_urdf_path():
+    """Return the hand's URDF: the repository's urdf/amph_hand.urdf, else a generated copy."""
+    here = os.path.dirname(os.path.realpath(__file__))
+    for up in (2, 3):
+        candidate = os.path.join(here, *(['..'] * up), 'urdf', 'amph_hand.urdf')
+        if os.path.exists(candidate):
+            return os.path.normpath(candidate)
+    path = os.path.join(objects.cache_dir(), 'amph_hand.urdf')
+    text = hand_model.generate_urdf()
+    if not os.path.exists(path) or open(path, encoding='utf-8').read() != text:
+        objects._atomic_write(path, text)
+    return path
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level stdout (V-HACD prints its progress there)."""
+    try:
+        fd = os.dup(1)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, 'wb') as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
+def vhacd(obj_in, obj_out):
+    """Convex decomposition of a mesh with pybullet's V-HACD (quiet)."""
+    log = obj_out + '.log'
+    with _quiet_stdout():
+        pb.vhacd(obj_in, obj_out, log, resolution=100000, concavity=0.0015,
+                 maxNumVerticesPerCH=48, minVolumePerCH=0.00005)
+    with contextlib.suppress(OSError):
+        os.remove(log)
+
+
+class World:
+    """One PyBullet client with the hand, the stand and at most one object."""
+
+    def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True):
+        self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        self.timestep = float(timestep)
+        self.collision = collision
+        c = self.client
+        pb.setTimeStep(self.timestep, physicsClientId=c)
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setPhysicsEngineParameter(numSolverIterations=50, physicsClientId=c)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.001),
+                                         rgbaColor=(0.55, 0.5, 0.45, 1), physicsClientId=c)
+        self.floor = pb.createMultiBody(0, plane, floor_vis, physicsClientId=c)
+        wall_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(0.01, 3, 2),
+                                        rgbaColor=(0.8, 0.8, 0.78, 1), physicsClientId=c)
+        self.wall = pb.createMultiBody(0, -1, wall_vis, basePosition=(1.2, 0, 1.0),
+                                       physicsClientId=c)
+        side_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 0.01, 2),
+                                        rgbaColor=(0.75, 0.78, 0.8, 1), physicsClientId=c)
+        self.side_wall = pb.createMultiBody(0, -1, side_vis, basePosition=(0, -1.2, 1.0),
+                                            physicsClientId=c)
+        half = (STAND_SIZE / 2, STAND_SIZE / 2, 0.5)
+        stand_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        stand_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half,
+                                         rgbaColor=(0.35, 0.35, 0.38, 1), physicsClientId=c)
+        self.stand = pb.createMultiBody(0, stand_col, stand_vis, basePosition=(0, -5, -2),
+                                        physicsClientId=c)
+        self.hand = pb.loadURDF(hand_urdf_path(), HAND_POSITION, HAND_ORIENTATION,
+                                flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        self.joint_index = {}
+        self.link_index = {}
+        for i in range(pb.getNumJoints(self.hand, physicsClientId=c)):
+            info = pb.getJointInfo(self.hand, i, physicsClientId=c)
+            self.link_index[info[12].decode()] = i
+            if info[2] == pb.JOINT_REVOLUTE:
+                self.joint_index[info[1].decode()] = i
+        self.joint_names = tuple(self.joint_index)
+        self._indices = [self.joint_index[n] for n in self.joint_names]
+        self.model = TendonHand(hand_params)
+        # The hinges' Coulomb friction, solved implicitly by the velocity motors (stable at
+        # any timestep); the tendon torques are added on top each step.
+        friction = self.model.params.spring.friction
+        pb.setJointMotorControlArray(self.hand, self._indices, pb.VELOCITY_CONTROL,
+                                     targetVelocities=[0.0] * len(self._indices),
+                                     forces=[friction] * len(self._indices),
+                                     physicsClientId=c)
+        for i in list(self.link_index.values()) + [-1]:
+            pb.changeDynamics(self.hand, i, lateralFriction=FINGER_FRICTION,
+                              spinningFriction=0.003, rollingFriction=0.0001,
+                              jointDamping=0.0, physicsClientId=c)
+        self.base_constraint = pb.createConstraint(
+            self.hand, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0), (0, 0, 0), HAND_POSITION,
+            childFrameOrientation=HAND_ORIENTATION, physicsClientId=c)
+        pb.changeConstraint(self.base_constraint, maxForce=2000, physicsClientId=c)
+        self.hand_position = HAND_POSITION
+        self.object = None
+        self.object_name = ''
+        self.sim_time = 0.0
+        self._angles = {n: 0.0 for n in self.joint_names}
+        self._speeds = {n: 0.0 for n in self.joint_names}
+        self.reset_hand()
+
+    def close(self):
+        """Disconnect the physics client."""
+        if self.client is not None:
+            pb.disconnect(self.client)
+            self.client = None
+
+    # ------------------------------------------------------------------ hand
+    def read_joints(self):
+        """Refresh and return the finger joint angles (dict name -> rad)."""
+        states = pb.getJointStates(self.hand, self._indices, physicsClientId=self.client)
+        for name, state in zip(self.joint_names, states):
+            self._angles[name] = state[0]
+            self._speeds[name] = state[1]
+        return dict(self._angles)
+
+    def step(self, n=1):
+        """Advance the tendon model and the physics by n timesteps."""
+        c = self.client
+        for _ in range(n):
+            states = pb.getJointStates(self.hand, self._indices, physicsClientId=c)
+            for name, state in zip(self.joint_names, states):
+                self._angles[name] = state[0]
+                self._speeds[name] = state[1]
+            torques = self.model.step(self._angles, self._speeds, self.timestep)
+            pb.setJointMotorControlArray(self.hand, self._indices, pb.TORQUE_CONTROL,
+                                         forces=[torques[n] for n in self.joint_names],
+                                         physicsClientId=c)
+            pb.stepSimulation(physicsClientId=c)
+            self.sim_time += self.timestep
+
+    def set_setpoints(self, targets):
+        """Set motor targets (dict MOTOR_NAMES -> rad)."""
+        self.model.set_setpoints(targets)
+
+    def motor_states(self):
+        """Return (positions, velocities, duties) lists in MOTOR_NAMES order."""
+        m = self.model
+        return ([m.measured[k] for k in MOTOR_NAMES], [m.measured_speed[k] for k in MOTOR_NAMES],
+                [m.duty[k] for k in MOTOR_NAMES])
+
+    def move_hand(self, position, orientation=HAND_ORIENTATION):
+        """Drive the hand's base (through its constraint) towards a world pose."""
+        self.hand_position = tuple(position)
+        pb.changeConstraint(self.base_constraint, jointChildPivot=self.hand_position,
+                            jointChildFrameOrientation=orientation, maxForce=2000,
+                            physicsClientId=self.client)
+
+    def reset_hand(self):
+        """Open the hand instantly: joints and motors at zero, base at its home pose."""
+        c = self.client
+        pb.resetBasePositionAndOrientation(self.hand, HAND_POSITION, HAND_ORIENTATION,
+                                           physicsClientId=c)
+        pb.resetBaseVelocity(self.hand, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        for i in self._indices:
+            pb.resetJointState(self.hand, i, 0.0, 0.0, physicsClientId=c)
+        self.move_hand(HAND_POSITION)
+        self.model.reset()
+        self.read_joints()
+
+    def palm_to_world(self, point):
+        """Return a palm-frame point in world coordinates (current hand pose)."""
+        origin, orn = self.palm_pose()
+        rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        return tuple(np.array(origin) + rot @ np.array(point))
+
+    def palm_pose(self):
+        """Return the world position and quaternion of the palm frame (URDF base frame)."""
+        pos, orn = pb.getBasePositionAndOrientation(self.hand, physicsClientId=self.client)
+        rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        com_local = pb.getDynamicsInfo(self.hand, -1, physicsClientId=self.client)[3]
+        return tuple(np.array(pos) - rot @ np.array(com_local)), orn
+
+    # --------------------------------------------------------------- objects
+    def remove_object(self):
+        """Take the object away (and the stand)."""
+        if self.object is not None:
+            pb.removeBody(self.object, physicsClientId=self.client)
+        self.object, self.object_name = None, ''
+        pb.resetBasePositionAndOrientation(self.stand, (0, -5, -2), (0, 0, 0, 1),
+                                           physicsClientId=self.client)
+
+    def load_object(self, name):
+        """Load `name` (replacing any object) out of the way; return its spec."""
+        spec = objects.lookup(name)
+        self.remove_object()
+        paths = objects.prepare(name, vhacd, collision=self.collision)
+        urdf = paths['urdf'] if self.collision else paths['visual_urdf']
+        self.object = pb.loadURDF(urdf, (0, 5, 1), flags=pb.URDF_USE_INERTIA_FROM_FILE,
+                                  physicsClientId=self.client)
+        self.object_name = spec.name
+        self._object_meta = paths['meta']
+        return spec
+
+    def place_object(self, name, randomize=False, seed=0):
+        """Put `name` upright on the stand in front of the palm; return the spec.
+
+        randomize: a pose within reach drawn from `seed` (+-1 cm, +-15 deg about the
+        vertical); otherwise the nominal pose.
+        """
+        spec = self.load_object(name)
+        rng = random.Random(seed)
+        jitter = (0.0, 0.0, 0.0)
+        yaw = spec.yaw
+        if randomize:
+            jitter = (rng.uniform(-0.006, 0.006), 0.0, rng.uniform(-0.01, 0.01))
+            yaw += rng.uniform(-0.26, 0.26)
+        target = [g + o + j for g, o, j in zip(GRASP_CENTRE, spec.offset, jitter)]
+        target[0] += GRASP_GAP + self.object_half_depth(yaw)
+        self.pose_object_at(self.palm_to_world(target), yaw)
+        return spec
+
+    def object_half_depth(self, yaw):
+        """Return half the object's extent along world x when turned by `yaw`."""
+        lo, hi = self._object_meta['bounds']
+        corners = [(x, y) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
+        xs = [math.cos(yaw) * x - math.sin(yaw) * y for x, y in corners]
+        return (max(xs) - min(xs)) / 2
+
+    def pose_object_at(self, point, yaw, roll=0.0, pitch=0.0, stand=True):
+        """Put the object's bounding-box centre at a world point (upright + yaw) on its stand."""
+        c = self.client
+        meta = self._object_meta
+        lo, hi = np.array(meta['bounds'][0]), np.array(meta['bounds'][1])
+        centre = (lo + hi) / 2
+        orn = pb.getQuaternionFromEuler((roll, pitch, yaw))
+        rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        com = np.array(meta['com'])
+        origin = np.array(point) - rot @ centre
+        # pybullet places the inertial frame (the centre of mass) at the base position.
+        pb.resetBasePositionAndOrientation(self.object, tuple(origin + rot @ com), orn,
+                                           physicsClientId=c)
+        pb.resetBaseVelocity(self.object, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        if stand:
+            bottom = pb.getAABB(self.object, -1, physicsClientId=c)[0][2]
+            stand_xy = (origin + rot @ com)[:2]
+            pb.resetBasePositionAndOrientation(self.stand, (stand_xy[0], stand_xy[1],
+                                                            bottom - 0.5 - 0.0005),
+                                               (0, 0, 0, 1), physicsClientId=c)
+
+    def object_position(self):
+        """Return the object's world centre of mass, or None."""
+        if self.object is None:
+            return None
+        return pb.getBasePositionAndOrientation(self.object, physicsClientId=self.client)[0]
+
+    def drop_stand(self):
+        """Move the stand away (the object is then only held by the hand)."""
+        pb.resetBasePositionAndOrientation(self.stand, (0, -5, -2), (0, 0, 0, 1),
+                                           physicsClientId=self.client)
+
+    # ----------------------------------------------------------------- camera
+    def camera_pose(self):
+        """Return the palm camera's world position and rotation matrix (x optical, z up)."""
+        state = pb.getLinkState(self.hand, self.link_index['palm_camera'],
+                                computeForwardKinematics=True, physicsClientId=self.client)
+        rot = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        return np.array(state[4]), rot
+
+    def render(self, width, height, light=None, eye=None, rot=None):
+        """Return the palm camera's RGB image (height x width x 3 uint8).
+
+        light: optional dict of getCameraImage lighting arguments (lightDirection, ...).
+        """
+        if eye is None:
+            eye, rot = self.camera_pose()
+        self._last_eye, self._last_rot = eye, rot
+        forward, up = rot[:, 0], rot[:, 2]
+        view = pb.computeViewMatrix(tuple(eye), tuple(eye + forward), tuple(up))
+        proj = pb.computeProjectionMatrixFOV(CAMERA_FOV * height / width if width > height
+                                             else CAMERA_FOV, width / height, 0.01, 5.0)
+        kwargs = dict(lightDirection=(-0.4, 0.3, 1.0), shadow=0)
+        kwargs.update(light or {})
+        _, _, rgba, _, _ = pb.getCameraImage(width, height, view, proj,
+                                             renderer=pb.ER_TINY_RENDERER,
+                                             flags=pb.ER_NO_SEGMENTATION_MASK,
+                                             physicsClientId=self.client, **kwargs)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+    def set_colours(self, floor=None, wall=None, obj=None, stand=None, side_wall=None):
+        """Recolour the floor, walls, object or stand (rgba tuples)."""
+        for body, colour in ((self.floor, floor), (self.wall, wall), (self.object, obj),
+                             (self.stand, stand), (self.side_wall, side_wall)):
+            if colour is not None and body is not None:
+                pb.changeVisualShape(body, -1, rgbaColor=colour, physicsClientId=self.client)
+
+    def set_wall_distance(self, x, y=1.2):
+        """Move the background walls to world x and -y."""
+        pb.resetBasePositionAndOrientation(self.wall, (x, 0, 1.0), (0, 0, 0, 1),
+                                           physicsClientId=self.client)
+        pb.resetBasePositionAndOrientation(self.side_wall, (0, -y, 1.0), (0, 0, 0, 1),
+                                           physicsClientId=self.client)
