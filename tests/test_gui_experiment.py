@@ -159,6 +159,8 @@ def test_grasp_buttons_store_ten_examples_each_and_execute_the_grasp(qtbot, syst
     qtbot.waitUntil(lambda: node.command_pub.get_subscription_count() > 0
                     and node.label_pub.get_subscription_count() > 0
                     and gui.window.has_frame() is not None, timeout=WAIT_MS)
+    # The GUI started after the controller still shows its (latched) state.
+    qtbot.waitUntil(lambda: gui.window.status.text() == 'Hand: open', timeout=WAIT_MS)
     table = load_postures()
     # Round robin, so that every press moves the hand to a new posture (executes it).
     for press in range(PRESSES):

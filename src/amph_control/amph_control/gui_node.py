@@ -1,8 +1,9 @@
 """ROS 2 node of the operator touchscreen GUI (`ros2 run amph_control gui`).
 
-Subscribes /camera/image_raw (sensor-data QoS), /grasp/prediction, /hand/status,
-/nlu/result and /grasp/model (transient local); publishes /grasp/label and /hand/command
-(source "gui") and /nlu/text; calls /trainer/retrain asynchronously.
+Subscribes /camera/image_raw (sensor-data QoS), /grasp/prediction, /nlu/result, and
+/hand/status and /grasp/model (both transient local, as their publishers); publishes
+/grasp/label and /hand/command (source "gui") and /nlu/text; calls /trainer/retrain
+asynchronously.
 
 Threads: rclpy spins in a background thread; its callbacks only emit Qt signals of a
 `RosBridge`, which Qt delivers (queued) on the Qt thread, where the presenter and the
@@ -34,6 +35,7 @@ from PySide6.QtWidgets import QApplication
 SOURCE = 'gui'
 RELIABLE = QoSProfile(depth=10)
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class RosBridge(QObject):
@@ -76,8 +78,10 @@ class GuiNode(Node):
         # rclpy inspects callbacks' signatures, which Qt's emit has none of: wrap them.
         self.create_subscription(GraspPrediction, '/grasp/prediction',
                                  lambda msg: bridge.prediction.emit(msg), RELIABLE)
+        # The hand controller latches its status (transient local, its only publisher):
+        # a GUI started later shows the hand's state at once.
         self.create_subscription(HandStatus, '/hand/status',
-                                 lambda msg: bridge.status.emit(msg), RELIABLE)
+                                 lambda msg: bridge.status.emit(msg), STATUS_QOS)
         self.create_subscription(Understanding, '/nlu/result',
                                  lambda msg: bridge.nlu.emit(msg), RELIABLE)
         self.create_subscription(GraspModel, '/grasp/model',

@@ -43,7 +43,9 @@ class Recorder(Node):
         self.image_pub = self.create_publisher(Image, '/camera/image_raw',
                                                qos_profile_sensor_data)
         self.prediction_pub = self.create_publisher(GraspPrediction, '/grasp/prediction', 10)
-        self.status_pub = self.create_publisher(HandStatus, '/hand/status', 10)
+        self.status_pub = self.create_publisher(  # latched, as the hand controller's
+            HandStatus, '/hand/status',
+            QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.nlu_pub = self.create_publisher(Understanding, '/nlu/result', 10)
         self.model_pub = self.create_publisher(
             GraspModel, '/grasp/model',
