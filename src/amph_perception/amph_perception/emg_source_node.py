@@ -76,7 +76,7 @@ class EmgSourceNode(Node):
         self.sent = 0
         self._t0 = None
         self._t0_stamp = None
-        self.timer = self.create_timer(self.chunk / self.rate / 2.0, self._tick)
+        self.timer = self.create_timer(1.0 / self.rate, self._tick)   # chunks go out on time
         self.get_logger().info(f'{kind} EMG source on {topic}: {self.rate:g} Hz, '
                                f'{self.chunk} samples per message')
 

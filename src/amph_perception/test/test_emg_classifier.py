@@ -111,3 +111,13 @@ def test_bad_windows_are_rejected(recordings):
         model.classify_window(np.zeros((40, 7)))
     with pytest.raises(RuntimeError):
         GestureModel().classify_window(np.zeros((40, 8)))
+
+
+def test_fast_posteriors_equal_sklearn(recordings):
+    model = train(recordings, {0, 1})
+    feats = model.window_features(recordings[(2, 'spread')])
+    assert np.allclose(model.predict_proba_features(feats),
+                       model._lda.predict_proba(feats), atol=1e-9)
+    two = GestureModel().fit({'rest': recordings[(0, 'rest')], 'fist': recordings[(0, 'fist')]})
+    assert two.predict(recordings[(1, 'fist')]).count('fist') > 0.9 * len(
+        two.predict(recordings[(1, 'fist')]))

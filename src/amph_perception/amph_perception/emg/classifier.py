@@ -48,6 +48,7 @@ class GestureModel:
         self._y = None
         self._pattern_sums = {}
         self._lda = None
+        self._coef = self._intercept = None
 
     # ------------------------------------------------------------------ training
     @property
@@ -87,6 +88,10 @@ class GestureModel:
         lda = LinearDiscriminantAnalysis()
         lda.fit(x, y)
         self._x, self._y, self._pattern_sums, self._lda = x, y, sums, lda
+        # multi-class LDA posteriors are the softmax of the linear decision function:
+        # computing it with numpy is ~10x faster per window than predict_proba
+        self._coef = lda.coef_.T.copy() if len(classes) > 2 else None
+        self._intercept = lda.intercept_.copy() if len(classes) > 2 else None
         self.classes = tuple(lda.classes_)
         self.patterns = {g: t / c for g, (t, c) in sums.items()}
 
@@ -95,7 +100,13 @@ class GestureModel:
         """Posteriors (n, classes) of feature rows."""
         if self._lda is None:
             raise RuntimeError('the gesture model is not fitted')
-        return self._lda.predict_proba(feats)
+        if self._coef is None:
+            return self._lda.predict_proba(feats)
+        scores = np.asarray(feats, dtype=float) @ self._coef + self._intercept
+        scores -= scores.max(axis=1, keepdims=True)
+        np.exp(scores, out=scores)
+        scores /= scores.sum(axis=1, keepdims=True)
+        return scores
 
     def decide(self, proba):
         """(gesture, confidence) from one posterior row, with rejection to rest."""
