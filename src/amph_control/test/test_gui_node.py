@@ -320,3 +320,14 @@ def test_nobody_listening_is_reported(qtbot, ros):
         assert 'no hand controller listens' in gui.window.feedback_text()
     finally:
         gui.shutdown()
+
+
+def test_offscreen_screenshot_renders_the_whole_screen(qtbot, tmp_path):
+    from amph_control.gui.screenshot import render
+    path = str(tmp_path / 'gui.png')
+    assert render(path) == (800, 480)
+    from PySide6.QtGui import QImage
+    shot = QImage(path)
+    assert (shot.width(), shot.height()) == (800, 480)
+    stop = shot.pixelColor(560, 167)                 # the red STOP button
+    assert stop.red() > 180 and stop.green() < 90

@@ -190,7 +190,8 @@ class GuiPresenter:
         if not changed:
             return text, None
         said = status['message'] or f'the hand is {status["state"].replace("_", " ")}'
-        origin = f' [{status["source"]}]' if status['source'] else ''
+        origin = f' [{status["source"]}]' if status['source'] and \
+            status['source'] not in said else ''
         return text, self.feedback.add(f'Hand: {said}{origin}')
 
     def status_text(self):

@@ -45,19 +45,20 @@ def render(path):
     text, line = presenter.model_received('v0003-adapt', 412, [], accuracy)
     window.show_model(text)
     window.add_feedback(line)
+    presenter.retrain_requested('adapt')
     text, line = presenter.nlu_received('perform a cylindrical grasp', 'grasp', 'cylindrical',
                                         '', '', 0.97)
     window.show_nlu(text)
     window.add_feedback(line)
     window.add_feedback(presenter.grasp_pressed('cylindrical')[1])
-    text, line = presenter.status_received(
-        'holding', 'cylindrical', 'gui', 'Holding a cylindrical grasp (gui button).', True)
+    for state, message in (('grasping', 'cylindrical grasp (gui)'),
+                           ('holding', 'holding (cylindrical)')):
+        text, line = presenter.status_received(state, 'cylindrical', 'gui', message, True)
+        window.add_feedback(line)
     window.show_status(text, 'cylindrical')
+    view, line = presenter.retrain_finished(True, 'adapted', 'v0003-adapt', accuracy, 3.4)
     window.add_feedback(line)
-    _, line = presenter.retrain_finished(True, 'adapted', 'v0003-adapt',
-                                         [0.9, 0.85, 0.8, 0.7, 0.75, 0.8], 3.4)
-    window.add_feedback(line)
-    window.show_retrain(presenter.retrain_progress())
+    window.show_retrain(view)
     window.show()
     app.processEvents()
     folder = os.path.dirname(os.path.abspath(path))
