@@ -204,6 +204,12 @@ def test_text_box_sends_the_sentence_to_nlu(qtbot, gui, ros):
 def test_status_prediction_nlu_and_model_are_shown(qtbot, gui, ros):
     _, rec = ros
     w = gui.window
+    threads = set()
+    for name in ('show_status', 'show_prediction', 'show_nlu', 'show_model', 'add_feedback'):
+        def spy(*args, _real=getattr(w, name)):
+            threads.add(threading.get_ident())
+            return _real(*args)
+        setattr(w, name, spy)
     rec.status_pub.publish(HandStatus(
         state='powered_down', active_grasp='', source='gui', motors_enabled=False,
         message='Refused the pinch grasp: the motors are off, press OPEN first.'))
@@ -244,6 +250,7 @@ def test_status_prediction_nlu_and_model_are_shown(qtbot, gui, ros):
     rec.model_pub.publish(model)
     qtbot.waitUntil(lambda: 'v0009-full' in w.model.text(), timeout=WAIT_MS)
     assert '321 examples' in w.model.text()
+    assert threads == {threading.main_thread().ident}   # widgets touched on the Qt thread only
 
 
 def test_camera_feed_placeholder_and_bad_images(qtbot, gui, ros):
