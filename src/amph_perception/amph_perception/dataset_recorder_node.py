@@ -25,8 +25,10 @@ class DatasetRecorderNode(Node):
             ParameterDescriptor(description='dataset folder (DIR/<grasp>/<id>.png)')).value
         self.store = DatasetStore(os.path.expanduser(folder))
         self.stored = 0
+        # Reliable; a deep history so a burst of examples is not overwritten while the
+        # previous ones are being fsynced.
         self.create_subscription(GraspExample, '/grasp/example', self._on_example,
-                                 QoSProfile(depth=10))
+                                 QoSProfile(depth=100))
         self.get_logger().info(f'recording examples into {self.store.root}')
 
     def _on_example(self, msg):

@@ -60,7 +60,7 @@ class TrainerNode(Node):
         self.stored = 0
         self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)
         self.create_subscription(GraspExample, '/grasp/example', self._on_example,
-                                 QoSProfile(depth=50),
+                                 QoSProfile(depth=100),
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Retrain, '/trainer/retrain', self._on_retrain,
                             callback_group=MutuallyExclusiveCallbackGroup())

@@ -46,7 +46,7 @@ class GraspClassifier:
         return Prediction(idx, GRASPS[idx], post, (time.perf_counter() - start) * 1e3)
 
     def posteriors(self, images, batch_size=256):
-        """Return the posteriors (N, 6) of a sequence of RGB images."""
+        """Classify a sequence of RGB images; return an (N, 6) array of probabilities."""
         return posteriors_of(self.model, preprocess_batch(images), batch_size)
 
 

@@ -190,6 +190,7 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
         train_idx, test_idx = stratified_split(labels, [1 - holdout, holdout], recipe.seed)
     else:
         train_idx, test_idx = np.arange(len(labels)), np.zeros(0, np.int64)
+    torch.manual_seed(recipe.seed)
     model = build_model(recipe.architecture)
     history = fit(model, inputs[train_idx], labels[train_idx], recipe, progress)
     metrics = evaluate(model, inputs[test_idx], labels[test_idx])
@@ -200,7 +201,7 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
 
 
 def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
-    """The paper's protocol: `folds` stratified 50/25/25 splits, best validation kept."""
+    """Train by the paper's protocol: `folds` stratified 50/25/25 splits, best kept."""
     recipe = recipe or recipe_for('paper_mlp')
     _check_labels(labels, 4)
     inputs = np.asarray(inputs, np.float32)
@@ -216,6 +217,7 @@ def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
         def fold_progress(epoch, epochs, loss, fold=fold):
             if progress is not None:
                 progress(fold * epochs + epoch, folds * epochs, loss)
+        torch.manual_seed(fold_recipe.seed)
         model = build_model(recipe.architecture)
         fit(model, inputs[tr], labels[tr], fold_recipe, fold_progress)
         val = evaluate(model, inputs[va], labels[va])['accuracy']

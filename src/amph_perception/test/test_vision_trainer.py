@@ -1,0 +1,106 @@
+"""Training learns, the paper protocol splits right, adaptation learns without forgetting."""
+
+from amph_common import GRASPS
+import numpy as np
+import pytest
+import torch
+
+from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic
+from amph_perception.vision.dataset import DatasetStore
+from amph_perception.vision.model_io import model_from_bytes
+from amph_perception.vision.preprocess import preprocess_batch
+from amph_perception.vision.retrain import RetrainEngine, RetrainError
+from amph_perception.vision.trainer import (adapt, AdaptRecipe, evaluate, Recipe,
+                                            stratified_split, train_default, train_paper)
+from amph_perception.vision.versions import ModelVersions
+
+torch.set_num_threads(1)
+SMALL = (80, 60)
+
+
+def _data(objects, per_object, seed):
+    images, names = synthetic.make_set(per_object, seed, objects, size=SMALL)
+    y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[n]) for n in names])
+    return preprocess_batch(images), y, np.array(names)
+
+
+def test_stratified_split_keeps_class_proportions():
+    labels = np.repeat(np.arange(4), [8, 8, 12, 4])
+    parts = stratified_split(labels, [0.5, 0.25, 0.25], seed=3)
+    assert sorted(np.concatenate(parts).tolist()) == list(range(len(labels)))
+    for cls, n in zip(range(4), [8, 8, 12, 4]):
+        counts = [int((labels[p] == cls).sum()) for p in parts]
+        assert counts == [n // 2, n // 4, n // 4]
+
+
+def test_cnn_learns_a_separable_toy_set():
+    objects = ('013_apple', '025_mug', '009_gelatin_box', '062_dice')
+    x, y, _ = _data(objects, 14, seed=1)
+    result = train_default(x, y, Recipe('cnn', epochs=10, batch_size=16, lr=3e-3),
+                           holdout=0.25)
+    assert result.metrics['n_test'] == 16
+    assert result.metrics['accuracy'] >= 0.9, result.metrics
+    conf = np.array(result.metrics['confusion'])
+    assert conf.sum() == 16 and np.trace(conf) >= 15
+
+
+def test_paper_protocol_keeps_best_of_five_folds():
+    objects = ('013_apple', '009_gelatin_box')
+    x, y, _ = _data(objects, 8, seed=2)
+    res = train_paper(x, y, Recipe('paper_mlp', epochs=3, batch_size=8, lr=1e-3, augment=False),
+                      folds=5)
+    m = res.metrics
+    assert m['protocol'] == 'paper' and len(m['fold_val_accuracy']) == 5
+    assert m['fold_val_accuracy'][m['best_fold']] == max(m['fold_val_accuracy'])
+    assert m['n_train'] == 8 and m['n_test'] == 4
+    with pytest.raises(ValueError, match='two grasps'):
+        train_paper(x[y == y[0]], y[y == y[0]])
+
+
+def test_adaptation_learns_new_object_without_forgetting():
+    old_objects = ('013_apple', '025_mug', '031_spoon', '062_dice')
+    x_old, y_old, _ = _data(old_objects, 14, seed=3)
+    base = train_default(x_old, y_old, Recipe('cnn', epochs=4, batch_size=16), holdout=0).model
+    x_test, y_test, names = _data(old_objects + ('011_banana',), 8, seed=4)
+    banana = names == '011_banana'
+    before_old = evaluate(base, x_test[~banana], y_test[~banana])['accuracy']
+    before_banana = evaluate(base, x_test[banana], y_test[banana])['mean_true_posterior']
+    x_new, y_new, _ = _data(('011_banana',), 10, seed=5)
+    adapted = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe(epochs=6))
+    after_old = evaluate(adapted, x_test[~banana], y_test[~banana])['accuracy']
+    after_banana = evaluate(adapted, x_test[banana], y_test[banana])
+    assert after_banana['mean_true_posterior'] > before_banana + 0.2
+    assert after_banana['accuracy'] >= 0.75
+    assert after_old >= before_old - 0.07
+    # The base model is untouched (adaptation works on a copy).
+    assert evaluate(base, x_test[~banana], y_test[~banana])['accuracy'] == before_old
+
+
+def test_engine_full_adapt_versions_and_failures(tmp_path):
+    store = DatasetStore(tmp_path / 'data')
+    versions = ModelVersions(tmp_path / 'models')
+    engine = RetrainEngine(store, versions, 'cnn', epochs=2, holdout=0.25, adapt_newest=4)
+    with pytest.raises(RetrainError, match='no stored examples'):
+        engine.full()
+    with pytest.raises(RetrainError, match='FULL retrain first'):
+        engine.adapt()
+    for i, img in enumerate(synthetic.make_set(1, 0, ('013_apple',), SMALL)[0]):
+        store.add(img, 'spherical')
+    with pytest.raises(RetrainError, match='two grasps'):
+        engine.full()
+    assert engine.current is None and versions.versions() == []
+    synthetic.write_dataset(store, 6, 1, ('013_apple', '009_gelatin_box'))
+    out = engine.full()
+    assert out.version == 'v0001-full' and versions.versions() == ['v0001-full']
+    assert model_from_bytes(out.data)[1].version == 'v0001-full'
+    out2 = engine.adapt(3)
+    assert out2.version == 'v0002-adapt' and out2.metrics['n_new'] == 3
+    assert out2.metrics['base_version'] == 'v0001-full'
+    assert versions.latest()[0] == 'v0002-adapt'
+    # A failing training keeps the current model.
+    engine.epochs = 1
+    engine.holdout = 0.99
+    current = engine.current
+    with pytest.raises(RetrainError):
+        engine.full()
+    assert engine.current is current and versions.versions() == ['v0001-full', 'v0002-adapt']
