@@ -175,12 +175,52 @@ def expand_changes(decisions, onsets, rate):
     return sorted(out)
 
 
+def plot(recs, result, path):
+    """Channel patterns before/after re-alignment and the accuracies, as one PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from amph_perception.emg import align
+    model = train(recs, {0, 1, 2})
+    model.realign({'fist': recs[(3, 'fist')][:150]})
+    fig, axes = plt.subplots(1, 5, figsize=(15, 3.2))
+    ch = np.arange(8)
+    for ax, g in zip(axes[:4], ACTIVE):
+        ax.plot(ch, model.patterns[g], 'k-o', label='reps 0-2 (model)')
+        ax.plot(ch, align.log_pattern(recs[(3, g)]), 'r--s', label='rep 3 as worn')
+        ax.plot(ch, align.log_pattern(recs[(3, g)] @ model.mixing), 'b-^',
+                label='rep 3 re-aligned (from fist)')
+        ax.set_title(g)
+        ax.set_xlabel('electrode')
+        ax.set_xticks(ch)
+    axes[0].set_ylabel('log MAV')
+    axes[0].legend(fontsize=7, loc='upper right')
+    acc = result['accuracy']
+    names = ['per_repetition', 'realigned', 'recalibrated']
+    reps = list(acc['per_repetition'])
+    width = 0.27
+    for i, n in enumerate(names):
+        axes[4].bar(np.arange(len(reps)) + (i - 1) * width,
+                    [acc[n][r] for r in reps], width, label=n)
+    axes[4].set_xticks(np.arange(len(reps)))
+    axes[4].set_xticklabels([f'rep {r}' for r in reps])
+    axes[4].set_ylim(0, 1.3)
+    axes[4].set_title('window accuracy (held out)')
+    axes[4].legend(fontsize=6, loc='upper center', ncol=3)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
 def main(argv=None):
     """Run everything, print a table, write out/bench/emg.json."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--data', default=default_data_dir())
     ap.add_argument('--no-ros', action='store_true', help='skip the end-to-end node run')
     ap.add_argument('--out', default=os.path.join('out', 'bench', 'emg.json'))
+    ap.add_argument('--plot', default='', help='also draw the figure to this PNG '
+                    '(docs/img/emg_realign.png)')
     args = ap.parse_args(argv)
     recs = load_recordings(args.data)
     result = {'machine': {'processor': platform.processor() or platform.machine(),
@@ -226,6 +266,9 @@ def main(argv=None):
     for k, v in delay.items():
         print(f'delay {k}: median {v["median_ms"]:.0f} ms, p90 {v["p90_ms"]:.0f} ms, '
               f'missed {v["missed"]}/{v["onsets"]}')
+    if args.plot:
+        plot(recs, result, args.plot)
+        print(f'wrote {args.plot}')
     os.makedirs(os.path.dirname(args.out) or '.', exist_ok=True)
     with open(args.out, 'w') as fh:
         json.dump(result, fh, indent=2)

@@ -132,3 +132,20 @@ def test_calibrate_service_realigns_a_reversed_band(harness):
     bad = client.call_async(Calibrate.Request(gestures=['rest'], realign_only=True))
     assert wait_for(bad.done, 5.0)
     assert not bad.result().success and 'active gesture' in bad.result().message
+
+
+def test_config_file_matches_the_declared_parameters(harness):
+    import os
+    import yaml
+    path = os.path.join(os.path.dirname(__file__), '..', 'config', 'emg.yaml')
+    with open(path) as fh:
+        config = yaml.safe_load(fh)
+    params = dict(config['gesture']['ros__parameters'])
+    node = gesture_node(harness, **params)
+    for key, value in params.items():
+        assert node.get_parameter(key).value == value
+    src = dict(config['emg_source']['ros__parameters'])
+    snode = source_node(harness, **src)
+    for key, value in src.items():
+        assert snode.get_parameter(key).value == value
+    assert node.model.fitted and snode.source is not None
