@@ -123,6 +123,8 @@ def _atomic_write(path, text):
 
 
 def _write_urdf(folder, spec, meta, collision_mesh):
+    # Only the diagonal of the inertia tensor (in the mesh frame) is kept: pybullet would
+    # otherwise rotate the body's reported frame to the principal axes.
     kind = 'full' if collision_mesh else 'visual'
     path = os.path.join(folder, f'{kind}.urdf')
     com = ' '.join(f'{c:.6g}' for c in meta['com'])
@@ -137,8 +139,8 @@ def _write_urdf(folder, spec, meta, collision_mesh):
             f'<rolling_friction value="0.0001"/><spinning_friction value="0.001"/>'
             f'</contact>\n'
             f'    <inertial><origin xyz="{com}"/><mass value="{spec.mass}"/>'
-            f'<inertia ixx="{i[0][0]:.6g}" ixy="{i[0][1]:.6g}" ixz="{i[0][2]:.6g}" '
-            f'iyy="{i[1][1]:.6g}" iyz="{i[1][2]:.6g}" izz="{i[2][2]:.6g}"/></inertial>\n'
+            f'<inertia ixx="{i[0][0]:.6g}" ixy="0" ixz="0" '
+            f'iyy="{i[1][1]:.6g}" iyz="0" izz="{i[2][2]:.6g}"/></inertial>\n'
             f'    <visual><origin xyz="0 0 0"/><geometry><mesh filename="visual.obj"/>'
             f'</geometry><material name="c"><color rgba="{rgba}"/></material></visual>\n'
             f'{collision}  </link>\n</robot>\n')

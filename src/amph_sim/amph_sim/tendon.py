@@ -75,7 +75,7 @@ class GearParams:
     damping: float = 0.006                              # N m s/rad
 
 
-DEFAULT_PID = dict(kp=2.5, ki=1.5, kd=0.04, output_limit=1.0, integral_limit=0.4,
+DEFAULT_PID = dict(kp=2.0, ki=1.0, kd=0.02, output_limit=1.0, integral_limit=0.5,
                    derivative_filter_s=0.01)
 
 

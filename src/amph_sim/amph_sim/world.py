@@ -118,12 +118,9 @@ class World:
                                         rgbaColor=(0.75, 0.78, 0.8, 1), physicsClientId=c)
         self.side_wall = pb.createMultiBody(0, -1, side_vis, basePosition=(0, -1.2, 1.0),
                                             physicsClientId=c)
-        half = (STAND_SIZE / 2, STAND_SIZE / 2, 0.5)
-        stand_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        stand_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half,
-                                         rgbaColor=(0.35, 0.35, 0.38, 1), physicsClientId=c)
-        self.stand = pb.createMultiBody(0, stand_col, stand_vis, basePosition=(0, -5, -2),
-                                        physicsClientId=c)
+        self.stand = None
+        self._stand_width = None
+        self._make_stand(STAND_SIZE)
         self.hand = pb.loadURDF(hand_urdf_path(), HAND_POSITION, HAND_ORIENTATION,
                                 flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         self.joint_index = {}
@@ -250,6 +247,8 @@ class World:
                                   physicsClientId=self.client)
         self.object_name = spec.name
         self._object_meta = paths['meta']
+        footprint = min(paths['meta']['extents'][:2])
+        self._make_stand(min(0.05, max(STAND_SIZE, 0.7 * footprint)))
         return spec
 
     def place_object(self, name, randomize=False, seed=0):
@@ -269,6 +268,21 @@ class World:
         target[0] += GRASP_GAP + self.object_half_depth(yaw)
         self.pose_object_at(self.palm_to_world(target), yaw)
         return spec
+
+    def _make_stand(self, width):
+        """(Re)create the stand as a column `width` wide (out of the way)."""
+        c = self.client
+        if self.stand is not None and abs(width - self._stand_width) < 1e-4:
+            return
+        if self.stand is not None:
+            pb.removeBody(self.stand, physicsClientId=c)
+        half = (width / 2, width / 2, 0.5)
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half,
+                                   rgbaColor=(0.35, 0.35, 0.38, 1), physicsClientId=c)
+        self.stand = pb.createMultiBody(0, col, vis, basePosition=(0, -5, -2),
+                                        physicsClientId=c)
+        self._stand_width = width
 
     def object_half_depth(self, yaw):
         """Return half the object's extent along world x when turned by `yaw`."""
@@ -292,7 +306,9 @@ class World:
                                            physicsClientId=c)
         pb.resetBaseVelocity(self.object, (0, 0, 0), (0, 0, 0), physicsClientId=c)
         if stand:
-            bottom = pb.getAABB(self.object, -1, physicsClientId=c)[0][2]
+            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])])
+            bottom = float((origin + corners @ rot.T)[:, 2].min())
             stand_xy = (origin + rot @ com)[:2]
             pb.resetBasePositionAndOrientation(self.stand, (stand_xy[0], stand_xy[1],
                                                             bottom - 0.5 - 0.0005),

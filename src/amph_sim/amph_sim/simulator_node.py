@@ -1,0 +1,228 @@
+"""Simulator node: the PyBullet tendon hand standing in for the motor driver and the camera.
+
+Subscribes /hand/setpoints (six motor targets), /hand/command (STOP freezes the motors at
+once) and /hand/status (motors_enabled=false disables them); publishes /hand/motor_states,
+/joint_states, /camera/image_raw and /sim/object; serves /sim/place_object and /sim/reset.
+Physics runs in real time at `physics_rate_hz`, headless unless `gui` is true.
+"""
+
+import math
+import time
+
+from amph_msgs.msg import HandCommand, HandStatus
+from amph_msgs.srv import PlaceObject
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rcl_interfaces.msg import ParameterDescriptor
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from amph_control.postures import MOTOR_NAMES, load_postures
+
+from amph_sim.objects import OBJECT_NAMES
+
+
+def validate_setpoints(names, positions, limits):
+    """Return a dict motor -> target, or raise ValueError with a one-line reason.
+
+    names may be empty (then positions are in MOTOR_NAMES order); every value must be
+    finite and within the motor's limits.
+    """
+    names = list(names) or list(MOTOR_NAMES)
+    positions = list(positions)
+    if len(names) != len(positions):
+        raise ValueError(f'{len(names)} names but {len(positions)} positions')
+    out = {}
+    for name, value in zip(names, positions):
+        if name not in MOTOR_NAMES:
+            raise ValueError(f'unknown motor {name!r}; valid: {", ".join(MOTOR_NAMES)}')
+        if not math.isfinite(value):
+            raise ValueError(f'setpoint for {name} is not finite ({value})')
+        low, high = limits[name]
+        if not (low - 1e-9 <= value <= high + 1e-9):
+            raise ValueError(f'setpoint {value:.3f} for {name} is outside [{low}, {high}]')
+        out[name] = float(value)
+    return out
+
+
+class SimulatorNode(Node):
+    """Thin ROS wrapper around amph_sim.world.World."""
+
+    def __init__(self, **kwargs):
+        super().__init__('simulator', **kwargs)
+
+        def param(name, default, text):
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=text)).value
+
+        self.rate = float(param('physics_rate_hz', 240.0, 'physics steps per simulated second'))
+        gui = bool(param('gui', False, 'open the PyBullet GUI instead of running headless'))
+        self.width = int(param('camera_width', 320, 'palm camera image width (px)'))
+        self.height = int(param('camera_height', 240, 'palm camera image height (px)'))
+        fps = float(param('camera_fps', 30.0, 'palm camera frames per second (0: off)'))
+        state_hz = float(param('state_rate_hz', 50.0,
+                               'rate of /hand/motor_states and /joint_states'))
+        initial = str(param('object', '', 'object placed at start-up (YCB name, empty: none)'))
+        self.speed = float(param('real_time_factor', 1.0,
+                                 'simulated seconds per wall-clock second'))
+        if not (self.rate > 0 and self.width > 0 and self.height > 0 and self.speed > 0):
+            raise ValueError('physics_rate_hz, camera size and real_time_factor must be > 0')
+        from amph_sim.world import World   # pybullet starts here, after the parameters
+        self.world = World(gui=gui, timestep=1.0 / self.rate)
+        self.limits = load_postures().limits
+        self._warned = {}
+
+        self.pub_motors = self.create_publisher(JointState, '/hand/motor_states',
+                                                qos_profile_sensor_data)
+        self.pub_joints = self.create_publisher(JointState, '/joint_states',
+                                                qos_profile_sensor_data)
+        self.pub_image = self.create_publisher(Image, '/camera/image_raw',
+                                               qos_profile_sensor_data)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_object = self.create_publisher(String, '/sim/object', latched)
+        self.create_subscription(JointState, '/hand/setpoints', self._on_setpoints,
+                                 qos_profile_sensor_data)
+        self.create_subscription(HandCommand, '/hand/command', self._on_command,
+                                 QoSProfile(depth=10))
+        self.create_subscription(HandStatus, '/hand/status', self._on_status,
+                                 QoSProfile(depth=10))
+        self.create_service(PlaceObject, '/sim/place_object', self._on_place)
+        self.create_service(Trigger, '/sim/reset', self._on_reset)
+
+        self._start_wall = time.monotonic()
+        self._start_sim = self.world.sim_time
+        self.create_timer(1.0 / 120.0, self._on_physics)
+        self.create_timer(1.0 / state_hz, self._publish_states)
+        if fps > 0:
+            self.create_timer(1.0 / fps, self._publish_image)
+        self.frames = 0
+        if initial:
+            ok, text = self.place(initial, False, 0)
+            if not ok:
+                raise ValueError(text)
+        else:
+            self._publish_object()
+        self.get_logger().info(
+            f'simulator ready: {self.rate:.0f} Hz physics, camera {self.width}x{self.height} '
+            f'at {fps:.0f} fps, {"GUI" if gui else "headless"}')
+
+    # ----------------------------------------------------------- inputs
+    def _warn(self, key, text, period=2.0):
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) >= period:
+            self._warned[key] = now
+            self.get_logger().warning(text)
+
+    def _on_setpoints(self, msg):
+        try:
+            targets = validate_setpoints(msg.name, msg.position, self.limits)
+        except ValueError as exc:
+            self._warn('setpoints', f'rejected /hand/setpoints: {exc}')
+            return
+        self.world.set_setpoints(targets)
+
+    def _on_command(self, msg):
+        if msg.action == HandCommand.STOP:
+            self.world.model.freeze()
+
+    def _on_status(self, msg):
+        if msg.motors_enabled != self.world.model.enabled:
+            self.get_logger().info(
+                'motors ' + ('enabled' if msg.motors_enabled else 'disabled') + ' by status')
+        self.world.model.set_enabled(msg.motors_enabled)
+
+    def place(self, name, randomize, seed):
+        """Place (or with '' remove) the object; return (success, message)."""
+        name = str(name).strip()
+        if not name:
+            self.world.remove_object()
+            self._publish_object()
+            return True, 'object removed'
+        if name not in OBJECT_NAMES:
+            return False, f'unknown object {name!r}; valid: {", ".join(OBJECT_NAMES)}'
+        self.world.place_object(name, randomize=randomize, seed=seed)
+        self._publish_object()
+        return True, f'placed {name}' + (f' (random pose, seed {seed})' if randomize else '')
+
+    def _on_place(self, request, response):
+        response.success, response.message = self.place(request.object_name,
+                                                        request.randomize, request.seed)
+        if not response.success:
+            self.get_logger().error(response.message)
+        return response
+
+    def _on_reset(self, request, response):
+        del request
+        name = self.world.object_name
+        self.world.reset_hand()
+        if name:
+            self.world.place_object(name)
+        response.success, response.message = True, 'hand opened' + (
+            f', {name} back at its nominal pose' if name else '')
+        return response
+
+    # ---------------------------------------------------------- outputs
+    def _on_physics(self):
+        wanted = self._start_sim + (time.monotonic() - self._start_wall) * self.speed
+        steps = int((wanted - self.world.sim_time) * self.rate)
+        if steps > int(0.1 * self.rate):     # fell behind (busy machine): do not spiral
+            self._start_wall = time.monotonic()
+            self._start_sim = self.world.sim_time
+            steps = int(0.1 * self.rate)
+        if steps > 0:
+            self.world.step(steps)
+
+    def _publish_object(self):
+        self.pub_object.publish(String(data=self.world.object_name))
+
+    def _publish_states(self):
+        stamp = self.get_clock().now().to_msg()
+        positions, velocities, duties = self.world.motor_states()
+        motors = JointState(name=list(MOTOR_NAMES), position=positions, velocity=velocities,
+                            effort=duties)
+        motors.header.stamp = stamp
+        self.pub_motors.publish(motors)
+        angles = self.world.read_joints()
+        joints = JointState(name=list(angles), position=list(angles.values()))
+        joints.header.stamp = stamp
+        joints.header.frame_id = 'palm'
+        self.pub_joints.publish(joints)
+
+    def _publish_image(self):
+        image = self.world.render(self.width, self.height)
+        msg = Image(height=self.height, width=self.width, encoding='rgb8', is_bigendian=0,
+                    step=self.width * 3, data=image.tobytes())
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = 'palm_camera'
+        self.pub_image.publish(msg)
+        self.frames += 1
+
+    def destroy_node(self):
+        """Disconnect pybullet with the node."""
+        self.world.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the simulator until interrupted."""
+    rclpy.init(args=args)
+    try:
+        node = SimulatorNode()
+    except (ValueError, RuntimeError) as exc:
+        print(f'simulator: {exc}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,171 @@
+"""The simulator node in one process: setpoints, states, camera, services, STOP, disable."""
+
+import math
+import threading
+import time
+
+from amph_msgs.msg import HandCommand, HandStatus
+from amph_msgs.srv import PlaceObject
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from amph_control.postures import MOTOR_NAMES
+
+from amph_sim.simulator_node import SimulatorNode, validate_setpoints
+
+
+class Probe(Node):
+    """Publishes commands and records what the simulator publishes."""
+
+    def __init__(self, context):
+        super().__init__('probe', context=context)
+        self.motors = None
+        self.joints = None
+        self.images = []
+        self.objects = []
+        self.pub_set = self.create_publisher(JointState, '/hand/setpoints',
+                                             qos_profile_sensor_data)
+        self.pub_cmd = self.create_publisher(HandCommand, '/hand/command', QoSProfile(depth=10))
+        self.pub_status = self.create_publisher(HandStatus, '/hand/status',
+                                                QoSProfile(depth=10))
+        self.create_subscription(JointState, '/hand/motor_states',
+                                 lambda m: setattr(self, 'motors', m), qos_profile_sensor_data)
+        self.create_subscription(JointState, '/joint_states',
+                                 lambda m: setattr(self, 'joints', m), qos_profile_sensor_data)
+        self.create_subscription(Image, '/camera/image_raw', self.images.append,
+                                 qos_profile_sensor_data)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, '/sim/object', lambda m: self.objects.append(m.data),
+                                 latched)
+        self.place = self.create_client(PlaceObject, '/sim/place_object')
+        self.reset = self.create_client(Trigger, '/sim/reset')
+
+    def setpoints(self, **targets):
+        self.pub_set.publish(JointState(name=list(targets), position=list(targets.values())))
+
+    def motor(self, name):
+        return None if self.motors is None else self.motors.position[
+            list(self.motors.name).index(name)]
+
+
+@pytest.fixture(scope='module')
+def ros():
+    context = Context()
+    rclpy.init(context=context)
+    sim = SimulatorNode(context=context, parameter_overrides=[
+        Parameter('camera_width', value=80), Parameter('camera_height', value=60),
+        Parameter('camera_fps', value=10.0)])
+    probe = Probe(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(sim)
+    executor.add_node(probe)
+    running = [True]
+
+    def spin():
+        while running[0]:
+            executor.spin_once(timeout_sec=0.02)
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    yield sim, probe
+    running[0] = False
+    thread.join(5)
+    executor.shutdown()
+    sim.destroy_node()
+    probe.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def wait_for(condition, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.01)
+    return condition()
+
+
+def call(client, request, timeout=10.0):
+    assert client.wait_for_service(timeout_sec=timeout)
+    future = client.call_async(request)
+    assert wait_for(future.done, timeout)
+    return future.result()
+
+
+def test_validate_setpoints():
+    limits = {m: (0.0, 7.0) for m in MOTOR_NAMES}
+    assert validate_setpoints([], [1.0] * 6, limits) == dict.fromkeys(MOTOR_NAMES, 1.0)
+    for names, values in ((['index_flex'], [math.nan]), (['index_flex'], [9.0]),
+                          (['wrist'], [1.0]), (['index_flex'], [1.0, 2.0])):
+        with pytest.raises(ValueError):
+            validate_setpoints(names, values, limits)
+
+
+def test_publishes_states_camera_and_object(ros):
+    sim, probe = ros
+    assert wait_for(lambda: probe.motors is not None and probe.joints is not None)
+    assert list(probe.motors.name) == list(MOTOR_NAMES)
+    assert 'index_mcp' in probe.joints.name and len(probe.joints.name) == 15
+    assert wait_for(lambda: probe.images)
+    image = probe.images[-1]
+    assert (image.width, image.height, image.encoding) == (80, 60, 'rgb8')
+    assert len(image.data) == 80 * 60 * 3
+    assert wait_for(lambda: probe.objects) and probe.objects[-1] == ''
+
+
+def test_setpoints_move_motor_and_fingers_and_bad_ones_are_rejected(ros):
+    sim, probe = ros
+    probe.setpoints(index_flex=3.0)
+    assert wait_for(lambda: abs(probe.motor('index_flex') - 3.0) < 0.05, 15)
+    mcp = list(probe.joints.name).index('index_mcp')
+    assert wait_for(lambda: probe.joints.position[mcp] > 0.4)
+    probe.setpoints(index_flex=float('nan'))
+    probe.setpoints(index_flex=50.0)
+    time.sleep(0.5)
+    assert sim.world.model.setpoints['index_flex'] == 3.0
+    assert abs(probe.motor('index_flex') - 3.0) < 0.05
+    probe.setpoints(index_flex=0.0)
+    assert wait_for(lambda: abs(probe.motor('index_flex')) < 0.05, 15)
+
+
+def test_place_object_and_reset(ros):
+    sim, probe = ros
+    bad = call(probe.place, PlaceObject.Request(object_name='teapot'))
+    assert not bad.success and '013_apple' in bad.message and '025_mug' in bad.message
+    ok = call(probe.place, PlaceObject.Request(object_name='013_apple', randomize=True, seed=4))
+    assert ok.success
+    assert wait_for(lambda: probe.objects and probe.objects[-1] == '013_apple')
+    assert sim.world.object_name == '013_apple'
+    # The object sits on its stand in front of the palm and stays there.
+    start = sim.world.object_position()
+    time.sleep(0.5)
+    assert math.dist(start, sim.world.object_position()) < 0.01
+    assert call(probe.reset, Trigger.Request()).success
+    assert call(probe.place, PlaceObject.Request(object_name='')).success
+    assert wait_for(lambda: probe.objects[-1] == '')
+
+
+def test_stop_freezes_at_once_and_status_disables(ros):
+    sim, probe = ros
+    probe.setpoints(middle_flex=6.0)
+    assert wait_for(lambda: probe.motor('middle_flex') > 1.5, 15)
+    probe.pub_cmd.publish(HandCommand(action=HandCommand.STOP, source='test'))
+    assert wait_for(lambda: sim.world.model.setpoints['middle_flex'] < 5.0)
+    frozen = sim.world.model.setpoints['middle_flex']
+    time.sleep(0.5)
+    assert abs(probe.motor('middle_flex') - frozen) < 0.3 and frozen < 5.0
+    probe.pub_status.publish(HandStatus(state='powered_down', motors_enabled=False))
+    assert wait_for(lambda: not sim.world.model.enabled)
+    probe.setpoints(middle_flex=0.0)
+    time.sleep(0.3)
+    assert all(d == 0.0 for d in probe.motors.effort)
+    probe.pub_status.publish(HandStatus(state='open', motors_enabled=True))
+    assert wait_for(lambda: abs(probe.motor('middle_flex')) < 0.05, 15)
