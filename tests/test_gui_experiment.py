@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 from PySide6.QtCore import Qt  # noqa: E402
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import Image, JointState  # noqa: E402
@@ -126,7 +126,8 @@ def system(tmp_path_factory):
     camera = Camera(context)
     observer = Observer(context)
     collectors = make_collectors(context, data_dir)
-    executor = MultiThreadedExecutor(num_threads=3, context=context)
+    # One thread: joining it guarantees no callback still runs when the nodes go.
+    executor = SingleThreadedExecutor(context=context)
     for node in [controller, camera, observer] + collectors:
         executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)
@@ -134,7 +135,7 @@ def system(tmp_path_factory):
     yield {'context': context, 'data_dir': data_dir, 'observer': observer,
            'controller': controller}
     executor.shutdown(timeout_sec=3.0)
-    thread.join(timeout=3.0)
+    thread.join(timeout=5.0)
     for node in [controller, camera, observer] + collectors:
         node.destroy_node()
     rclpy.shutdown(context=context)
