@@ -132,7 +132,8 @@ def ros_delays(data_dir, rep, script, train_reps):
     listener = Node('bench_listener', context=ctx)
     listener.create_subscription(
         Gesture, '/emg/gesture',
-        lambda m: got.append((listener.get_clock().now().nanoseconds * 1e-9, m.name)),
+        lambda m: got.append((listener.get_clock().now().nanoseconds * 1e-9, m.name,
+                              m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)),
         QoSProfile(depth=10))
     gnode = GestureNode(context=ctx, parameter_overrides=[
         Parameter('train_data', value=data_dir),
@@ -153,7 +154,10 @@ def ros_delays(data_dir, rep, script, train_reps):
         time.sleep(0.1)
     time.sleep(0.5)
     t0 = src_node._t0_stamp * 1e-9
-    decisions = [(t - t0, name) for t, name in got]
+    decisions = [(t - t0, name) for t, name, _ in got]
+    # receipt of /emg/gesture after the last sample of its window was due (ideal: one
+    # sample period, 5 ms): what the nodes and the middleware add to the decoder's delay
+    latency = [t - stamp for t, _, stamp in got]
     # on-change topic: a gesture already current at an onset counts from the onset
     delays = onset_delays(src.onsets, len(src.samples), src.sample_rate_hz,
                           expand_changes(decisions, src.onsets, src.sample_rate_hz))
@@ -161,7 +165,7 @@ def ros_delays(data_dir, rep, script, train_reps):
     for n in (listener, gnode, src_node):
         n.destroy_node()
     rclpy.shutdown(context=ctx)
-    return delays
+    return delays, latency
 
 
 def expand_changes(decisions, onsets, rate):
@@ -249,8 +253,11 @@ def main(argv=None):
         m3.realign({'fist': recs[(3, 'fist')][:150]})
         delay[f'rep3_realigned_decoder_{name}'] = summarise(decoder_delays(m3, args.data, 3))
     if not args.no_ros:
-        script = script_for(1, n=16)
-        delay['rep0_ros_end_to_end_node_defaults'] = summarise(ros_delays(args.data, 0, script, (1, 2, 3)))
+        script = script_for(1, n=24)
+        delays, latency = ros_delays(args.data, 0, script, (1, 2, 3))
+        delay['rep0_ros_end_to_end_node_defaults'] = summarise(delays)
+        delay['rep0_ros_end_to_end_node_defaults']['gesture_latency_median_ms'] = \
+            1e3 * statistics.median(latency)
     result['decision_delay'] = delay
 
     acc = result['accuracy']
