@@ -263,9 +263,10 @@ def main(argv=None):
     acc = result['accuracy']
     print(f'machine: {result["machine"]}')
     print(f'{"rep":>4} {"per_rep":>8} {"recal":>8} {"realign":>8} {"hudgins":>8}')
+    hud = result['baseline_hudgins']['per_repetition']
     for rep in acc['per_repetition']:
         print(f'{rep:>4} {acc["per_repetition"][rep]:8.3f} {acc["recalibrated"][rep]:8.3f} '
-              f'{acc["realigned"][rep]:8.3f} {result["baseline_hudgins"]["per_repetition"][rep]:8.3f}')
+              f'{acc["realigned"][rep]:8.3f} {hud[rep]:8.3f}')
     print('realigned rep 3 by calibration gesture:',
           {g: round(v, 3) for g, v in acc['realigned_by_gesture']['3'].items()})
     for k, v in result['window_cost'].items():
