@@ -29,6 +29,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*')),
     ] + tree('data') + tree('launch'),
     install_requires=['setuptools'],
+    tests_require=['pytest'],
     zip_safe=True,
     maintainer='AMPH developers',
     maintainer_email='amph@example.com',
@@ -40,6 +41,7 @@ setup(
             'simulator = amph_sim.simulator_node:main',
             'grasp_trial = amph_sim.grasp_trial_cli:main',
             'render_dataset = amph_sim.render_dataset_cli:main',
+            'demo = amph_sim.demo_session:main',
         ],
     },
 )
