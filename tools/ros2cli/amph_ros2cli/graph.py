@@ -1,0 +1,106 @@
+"""The command's own node and graph look-ups (ros2cli's DirectNode, without a daemon)."""
+
+import contextlib
+import os
+import time
+
+DEFAULT_SPIN_TIME = 0.5      # ros2cli's DirectNode default
+HIDDEN_PREFIX = '_'
+
+
+def add_spin_time(parser):
+    """Add ros2cli's --spin-time option (discovery time of the list verbs)."""
+    parser.add_argument(
+        '--spin-time', type=float, default=DEFAULT_SPIN_TIME,
+        help='Spin time in seconds to wait for discovery (default: %(default)s)')
+
+
+def add_qos_arguments(parser, what):
+    """Add ros2cli's --qos-depth/--qos-reliability/--qos-durability options."""
+    parser.add_argument('--qos-depth', metavar='N', type=int, default=None,
+                        help=f'Queue size setting to {what} with')
+    parser.add_argument('--qos-reliability', choices=['reliable', 'best_effort'], default=None,
+                        help=f'Quality of service reliability setting to {what} with')
+    parser.add_argument('--qos-durability', choices=['volatile', 'transient_local'],
+                        default=None,
+                        help=f'Quality of service durability setting to {what} with')
+
+
+def apply_qos_arguments(profile, args):
+    """Override fields of `profile` by the --qos-* options that were given."""
+    from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
+    if args.qos_depth is not None:
+        profile.depth = args.qos_depth
+    if args.qos_reliability is not None:
+        profile.reliability = QoSReliabilityPolicy[args.qos_reliability.upper()]
+    if args.qos_durability is not None:
+        profile.durability = QoSDurabilityPolicy[args.qos_durability.upper()]
+    return profile
+
+
+@contextlib.contextmanager
+def cli_node(name=None, spin_time=0.0):
+    """Init rclpy, yield a node (hidden unless named), spin `spin_time` s for discovery."""
+    import rclpy
+    rclpy.init()
+    try:
+        node = rclpy.create_node(name or f'{HIDDEN_PREFIX}ros2cli_{os.getpid()}',
+                                 start_parameter_services=False)
+        try:
+            spin_for(node, spin_time)
+            yield node
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def spin_for(node, seconds):
+    """Process callbacks (and discovery) for `seconds`."""
+    import rclpy
+    deadline = time.monotonic() + seconds
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
+        rclpy.spin_once(node, timeout_sec=min(left, 0.1))
+
+
+def is_hidden(name):
+    """ros2cli's rule: a name is hidden when one of its tokens starts with '_'."""
+    return any(token.startswith(HIDDEN_PREFIX) for token in name.split('/'))
+
+
+def expand_topic(node, topic):
+    """Fully qualified topic name (relative names resolve against the root namespace)."""
+    from rclpy.expand_topic_name import expand_topic_name
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    try:
+        name = expand_topic_name(topic, node.get_name(), node.get_namespace())
+        validate_full_topic_name(name)
+    except Exception as exc:  # noqa: B902 - rclpy raises several kinds; one line for all
+        raise RuntimeError(str(exc).splitlines()[0]) from None
+    return name
+
+
+def topic_types(node, topic):
+    """Types the graph knows for `topic` (may be empty)."""
+    for name, types in node.get_topic_names_and_types():
+        if name == topic:
+            return types
+    return []
+
+
+def wait_for_topic_type(node, topic, timeout):
+    """Return the single type of `topic`, polling the graph up to `timeout` s (None: forever)."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while True:
+        types = topic_types(node, topic)
+        if len(types) > 1:
+            raise RuntimeError(f"Cannot echo topic '{topic}', as it contains more than one "
+                               f"type: [{', '.join(types)}]")
+        if types:
+            return types[0]
+        if deadline is not None and time.monotonic() >= deadline:
+            return None
+        spin_for(node, 0.1)
