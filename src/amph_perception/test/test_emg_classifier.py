@@ -71,6 +71,9 @@ def test_realign_refuses_rest(recordings):
     model = train(recordings, {0})
     with pytest.raises(ValueError, match='active gesture'):
         model.realign({'rest': recordings[(1, 'rest')]})
+    with pytest.raises(ValueError, match='too weak'):          # a "fist" that is rest
+        model.realign({'fist': recordings[(1, 'rest')]})
+    assert np.array_equal(model.mixing, np.eye(8))             # state left intact
 
 
 def test_rejection_threshold_turns_doubt_into_rest(recordings):

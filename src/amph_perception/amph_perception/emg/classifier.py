@@ -149,12 +149,24 @@ class GestureModel:
     def realign(self, calibration, step=1.0, allow_flip=True):
         """Re-align to a new donning from {gesture: raw data} of one (or more) gestures.
 
-        Only the channel-mixing matrix changes; the LDA stays as trained.
+        Only the channel-mixing matrix changes; the LDA stays as trained. A calibration
+        no stronger than twice the model's rest level is refused (nothing to align on).
         """
+        for gesture, data in calibration.items():
+            if gesture != 'rest' and not self._strong(data):
+                raise ValueError(f'the {gesture} of the calibration is too weak (no '
+                                     f'electrode above twice the rest level): hold it firmly')
         mixing, info = align.fit_alignment(self.patterns, calibration, step, allow_flip)
         self.mixing = mixing
         self.alignment = info
         return info
+
+    def _strong(self, data):
+        """Tell whether some electrode of `data` is above twice the model's rest level."""
+        if 'rest' not in self.patterns:
+            return True
+        floor = float(np.max(self.patterns['rest'])) + np.log(2.0)
+        return float(np.max(align.log_pattern(data))) >= floor
 
     def recalibrate(self, calibration, realign_first=True, weight=1):
         """Refit with the wearer's {gesture: raw data} pooled into the training data.
@@ -166,7 +178,8 @@ class GestureModel:
         if not calibration:
             raise ValueError('no calibration data')
         info = dict(self.alignment)
-        known = {g: d for g, d in calibration.items() if g in self.patterns and g != 'rest'}
+        known = {g: d for g, d in calibration.items()
+                 if g in self.patterns and g != 'rest' and self._strong(d)}
         if realign_first and known and self.fitted:
             info = self.realign(known)
         xs = [] if self._x is None else [self._x]
