@@ -149,3 +149,33 @@ def test_config_file_matches_the_declared_parameters(harness):
     for key, value in src.items():
         assert snode.get_parameter(key).value == value
     assert node.model.fitted and snode.source is not None
+
+
+def test_without_a_model_a_full_calibration_makes_one(harness, tmp_path):
+    from amph_perception.emg.sources import SyntheticSource
+    saved = tmp_path / 'wearer.npz'
+    node = gesture_node(harness, train_data=str(tmp_path / 'none'), save_model=str(saved),
+                        calibration_settle_s=0.3)
+    assert not node.model.fitted
+    client = harness.listener.create_client(Calibrate, '/emg/calibrate')
+    assert client.wait_for_service(timeout_sec=5.0)
+    bad = client.call_async(Calibrate.Request(realign_only=True))
+    assert wait_for(bad.done, 5.0) and not bad.result().success
+    future = client.call_async(Calibrate.Request(gestures=['rest', 'fist', 'spread'],
+                                                 seconds_per_gesture=1.0))
+    assert wait_for(lambda: node._routine is not None, 5.0)
+    src = SyntheticSource('rest:1.3,fist:1.3,spread:1.3,rest:1.0', seed=9, loop=False)
+    seq = 0
+    while not future.done() and not src.finished:
+        rows = src.read(5)
+        harness.raw.publish(EmgSamples(sample_rate_hz=200.0, channel_count=8, sequence=seq,
+                                       data=rows.ravel().astype(float).tolist()))
+        seq += len(rows)
+        time.sleep(0.01)
+    assert wait_for(future.done, 5.0)
+    res = future.result()
+    assert res.success, res.message
+    assert res.accuracy >= 0.9 and node.model.fitted
+    assert set(node.model.classes) == {'rest', 'fist', 'spread'}
+    assert saved.exists()
+    assert harness.commands == []
