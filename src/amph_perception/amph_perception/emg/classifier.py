@@ -155,7 +155,7 @@ class GestureModel:
         for gesture, data in calibration.items():
             if gesture != 'rest' and not self._strong(data):
                 raise ValueError(f'the {gesture} of the calibration is too weak (no '
-                                     f'electrode above twice the rest level): hold it firmly')
+                                 f'electrode above twice the rest level): hold it firmly')
         mixing, info = align.fit_alignment(self.patterns, calibration, step, allow_flip)
         self.mixing = mixing
         self.alignment = info
