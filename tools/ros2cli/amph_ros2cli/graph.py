@@ -4,7 +4,8 @@ import contextlib
 import os
 import time
 
-DEFAULT_SPIN_TIME = 0.5      # ros2cli's DirectNode default
+DEFAULT_SPIN_TIME = 3.5      # ros2cli: 0.5 s with its daemon; first contact here can take 3 s
+SETTLE_TIME = 0.5            # the graph is complete once it stopped changing this long
 HIDDEN_PREFIX = '_'
 
 
@@ -12,7 +13,9 @@ def add_spin_time(parser):
     """Add ros2cli's --spin-time option (discovery time of the list verbs)."""
     parser.add_argument(
         '--spin-time', type=float, default=DEFAULT_SPIN_TIME,
-        help='Spin time in seconds to wait for discovery (default: %(default)s)')
+        help='Spin time in seconds to wait for discovery: at most this long, less once other '
+             f'nodes were found and the graph stopped changing for {SETTLE_TIME} s '
+             '(default: %(default)s)')
 
 
 def add_qos_arguments(parser, what):
@@ -47,7 +50,7 @@ def cli_node(name=None, spin_time=0.0):
         node = rclpy.create_node(name or f'{HIDDEN_PREFIX}ros2cli_{os.getpid()}',
                                  start_parameter_services=False)
         try:
-            spin_for(node, spin_time)
+            discover(node, spin_time)
             yield node
         finally:
             node.destroy_node()
@@ -64,6 +67,31 @@ def spin_for(node, seconds):
         if left <= 0:
             return
         rclpy.spin_once(node, timeout_sec=min(left, 0.1))
+
+
+def _graph_snapshot(node):
+    return (sorted(node.get_node_names_and_namespaces()),
+            sorted(node.get_topic_names_and_types()),
+            sorted(node.get_service_names_and_types()))
+
+
+def discover(node, spin_time):
+    """Spin until the graph (with other nodes in it) is stable, at most `spin_time` s."""
+    import rclpy
+    start = time.monotonic()
+    last, changed = None, start
+    while True:
+        now = time.monotonic()
+        if now - start >= spin_time:
+            return
+        snapshot = _graph_snapshot(node)
+        if snapshot != last:
+            last, changed = snapshot, now
+        others = [n for n, ns in snapshot[0] if (n, ns) != (node.get_name(),
+                                                           node.get_namespace())]
+        if others and now - changed >= SETTLE_TIME:
+            return
+        rclpy.spin_once(node, timeout_sec=0.05)
 
 
 def is_hidden(name):

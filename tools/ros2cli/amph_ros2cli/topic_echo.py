@@ -8,7 +8,7 @@ from amph_ros2cli.interfaces import get_message
 from amph_ros2cli.yaml_msg import message_to_yaml
 
 DEFAULT_TRUNCATE_LENGTH = 128
-TYPE_DISCOVERY_TIME = 2.0     # without a daemon: how long to look for the topic's type
+TYPE_DISCOVERY_TIME = 4.0     # without a daemon: first contact can take one DDS announcement period
 
 
 def add_arguments(parser):
