@@ -92,11 +92,11 @@ class HandControllerNode(Node):
 
     def _on_command(self, msg):
         error = self.core.command(int(msg.action), msg.grasp, msg.source, self._now())
+        self._publish()                 # setpoints first, the log after
         if error:
             self.get_logger().warning(f'command from {msg.source or "?"} refused: {error}')
         else:
             self.get_logger().info(f'{self.core.state}: {self.core.message}')
-        self._publish()
 
     def _on_prediction(self, msg):
         try:

@@ -216,8 +216,8 @@ class MotorChannel:
 class MotorDriver:
     """Six motor channels with PID, stop latch, enable, stall cut-off and setpoint timeout."""
 
-    def __init__(self, pin_map, limits, pin_factory, counts_per_rev=7.0, gear_ratio=100.0,
-                 kp=2.0, ki=1.0, kd=0.02, integral_limit=0.5, derivative_filter_s=0.01,
+    def __init__(self, pin_map, limits, pin_factory, counts_per_rev=3.0, gear_ratio=250.0,
+                 kp=2.5, ki=1.5, kd=0.04, integral_limit=0.4, derivative_filter_s=0.01,
                  stall_duty=0.6, stall_time_s=0.5, stall_motion_rad=0.05,
                  setpoint_timeout_s=0.5, velocity_filter_s=0.03, now=0.0):
         for name, value in (('counts_per_rev', counts_per_rev), ('gear_ratio', gear_ratio)):
