@@ -11,6 +11,10 @@ States (the HandStatus constants)::
     any ──POWER_DOWN──▶ powering_down ──arrived at zero──▶ powered_down (motors off)
     powered_down ──OPEN / CLOSE / GRASP──▶ motors on again
 
+Opening and powering down end when the motors are measured within `settle_tolerance_rad`
+of the open posture (or `settle_timeout_s` after the setpoints got there, so a stuck finger
+cannot keep the motors on): POWER_DOWN disables the motors only once the hand is open.
+
 CLOSE picks the newest prediction whose image is at most `max_prediction_age_s` old and whose
 confidence clears `confidence_threshold`; otherwise it says so in the status message and falls
 back: `last_used` executes the last grasp used (or `default_grasp` when there is none yet),
@@ -67,7 +71,8 @@ class HandController:
 
     def __init__(self, table, confidence_threshold=0.6, max_prediction_age_s=1.0,
                  fallback='last_used', default_grasp='cylindrical', wait_timeout_s=3.0,
-                 measured_timeout_s=0.5, now=0.0):
+                 measured_timeout_s=0.5, settle_tolerance_rad=0.1, settle_timeout_s=2.0,
+                 now=0.0):
         if fallback not in FALLBACKS:
             raise ValueError(f'fallback must be one of {", ".join(FALLBACKS)}, got {fallback!r}')
         if default_grasp and default_grasp not in GRASPS:
@@ -76,7 +81,9 @@ class HandController:
         for name, value in (('confidence_threshold', confidence_threshold),
                             ('max_prediction_age_s', max_prediction_age_s),
                             ('wait_timeout_s', wait_timeout_s),
-                            ('measured_timeout_s', measured_timeout_s)):
+                            ('measured_timeout_s', measured_timeout_s),
+                            ('settle_tolerance_rad', settle_tolerance_rad),
+                            ('settle_timeout_s', settle_timeout_s)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
         self.table = table
@@ -86,6 +93,9 @@ class HandController:
         self.default_grasp = default_grasp or ''
         self.wait_timeout_s = float(wait_timeout_s)
         self.measured_timeout_s = float(measured_timeout_s)
+        self.settle_tolerance_rad = float(settle_tolerance_rad)
+        self.settle_timeout_s = float(settle_timeout_s)
+        self._arrived_at = None        # when the ramp reached the target (opening, powering down)
 
         open_posture = table[OPEN_POSTURE]
         self.setpoints = list(open_posture.targets)
@@ -192,7 +202,7 @@ class HandController:
         if action == 'open':
             self.waiting_until = None
             self._move(OPEN_POSTURE, OPENING, '', source, 'opening')
-            if self._arrived():
+            if self._arrived() and self._settled(now):
                 self._set(state=OPEN, message='hand open')
             return None
         if action == 'grasp':
@@ -256,6 +266,7 @@ class HandController:
         self._move(grasp, GRASPING, grasp, source, message)
 
     def _move(self, posture_name, state, active_grasp, source, message):
+        self._arrived_at = None
         posture = self.table[posture_name]
         self.target = self.table.clamp(posture.targets)
         self.speed = posture.speed
@@ -267,8 +278,7 @@ class HandController:
         if self.state == POWERED_DOWN:
             self._set(source=source, message='stop: motors are already off')
             return None
-        fresh = (self.measured is not None and self.measured_time is not None
-                 and now - self.measured_time <= self.measured_timeout_s)
+        fresh = self._fresh(now)
         where = self.table.clamp(self.measured) if fresh else tuple(self.setpoints)
         self.setpoints = list(where)
         self.target = tuple(where)
@@ -280,6 +290,22 @@ class HandController:
         return reason
 
     # ---------------------------------------------------------------- ramp
+
+    def _fresh(self, now):
+        return (self.measured is not None and self.measured_time is not None
+                and now - self.measured_time <= self.measured_timeout_s)
+
+    def _settled(self, now):
+        """Return True once the motors are measured at the target (or waiting timed out).
+
+        Without fresh measurements (no driver or simulator), the ramp's arrival counts.
+        """
+        if self._arrived_at is None:
+            self._arrived_at = now
+        if not self._fresh(now) or now - self._arrived_at >= self.settle_timeout_s:
+            return True
+        return all(abs(m - t) <= self.settle_tolerance_rad
+                   for m, t in zip(self.measured, self.target))
 
     def _arrived(self):
         return all(abs(s - t) <= 1e-9 for s, t in zip(self.setpoints, self.target))
@@ -299,9 +325,9 @@ class HandController:
             if self._arrived():
                 if self.state == GRASPING:
                     self._set(state=HOLDING, message=f'holding ({self.active_grasp})')
-                elif self.state == OPENING:
+                elif self.state == OPENING and self._settled(now):
                     self._set(state=OPEN, message='hand open')
-                elif self.state == POWERING_DOWN:
+                elif self.state == POWERING_DOWN and self._settled(now):
                     self._set(state=POWERED_DOWN, motors_enabled=False,
                               message='powered down: motors off; open or grasp to re-enable')
         return tuple(self.setpoints)

@@ -52,6 +52,10 @@ class HandControllerNode(Node):
         describe('wait_timeout_s', 3.0, 'how long the wait fallback waits (s)')
         describe('measured_timeout_s', 0.5,
                  'STOP freezes at measured positions younger than this, else at the setpoints')
+        describe('settle_tolerance_rad', 0.1,
+                 'opening/powering down ends when every motor is measured this close to open')
+        describe('settle_timeout_s', 2.0,
+                 '... or this long after the setpoints got there (a stuck finger)')
         p = self.get_parameter
         try:
             table = load_postures(p('postures_file').value or None)
@@ -65,7 +69,9 @@ class HandControllerNode(Node):
                 max_prediction_age_s=p('max_prediction_age_s').value,
                 fallback=p('fallback').value, default_grasp=p('default_grasp').value,
                 wait_timeout_s=p('wait_timeout_s').value,
-                measured_timeout_s=p('measured_timeout_s').value, now=self._now())
+                measured_timeout_s=p('measured_timeout_s').value,
+                settle_tolerance_rad=p('settle_tolerance_rad').value,
+                settle_timeout_s=p('settle_timeout_s').value, now=self._now())
         except (PostureError, ValueError) as exc:
             raise ConfigError(f'hand_controller: {exc}') from None
         self._status_version = -1

@@ -274,3 +274,51 @@ def test_bad_configuration_is_refused():
         controller(default_grasp='fist')
     with pytest.raises(ValueError, match='confidence_threshold'):
         controller(confidence_threshold=math.nan)
+
+
+def test_power_down_disables_only_once_the_motors_are_measured_open():
+    ctrl = controller(settle_tolerance_rad=0.1, settle_timeout_s=2.0)
+    ctrl.command('grasp', 'cylindrical', 'gui', now=0.0)
+    now = run(ctrl, 0.0, 2.0)
+    ctrl.command('power_down', source='gui', now=now)
+    lagging = (1.0,) * 5 + (0.3,)                       # the motors trail the ramp
+    for _ in range(50):                                 # 1 s: the ramp is at zero by now
+        now += 0.02
+        ctrl.set_measured(lagging, now)
+        ctrl.step(now)
+    assert ctrl.step(now) == TABLE['open'].targets
+    assert ctrl.status().state == hc.POWERING_DOWN and ctrl.status().motors_enabled
+    ctrl.set_measured((0.05,) * 6, now)
+    ctrl.step(now + 0.02)
+    assert ctrl.status().state == hc.POWERED_DOWN and not ctrl.status().motors_enabled
+
+
+def test_a_stuck_finger_cannot_keep_the_motors_on_forever():
+    ctrl = controller(settle_timeout_s=0.5)
+    ctrl.command('grasp', 'hook', 'gui', now=0.0)
+    now = run(ctrl, 0.0, 2.0)
+    ctrl.command('power_down', source='gui', now=now)
+    stuck = (0.0, 3.0, 0.0, 0.0, 0.0, 0.0)
+    states = []
+    for _ in range(100):
+        now += 0.02
+        ctrl.set_measured(stuck, now)
+        ctrl.step(now)
+        states.append(ctrl.status().state)
+    assert states[-1] == hc.POWERED_DOWN
+    assert hc.POWERING_DOWN in states[30:]              # it did wait (ramp ~0.4 s + 0.5 s)
+
+
+def test_opening_ends_when_measured_open():
+    ctrl = controller()
+    ctrl.command('grasp', 'tripod', 'gui', now=0.0)
+    now = run(ctrl, 0.0, 2.0)
+    ctrl.command('open', source='emg', now=now)
+    for _ in range(40):
+        now += 0.02
+        ctrl.set_measured((2.0,) * 6, now)
+        ctrl.step(now)
+    assert ctrl.status().state == hc.OPENING
+    ctrl.set_measured((0.0,) * 6, now)
+    ctrl.step(now + 0.02)
+    assert ctrl.status().state == hc.OPEN

@@ -1,0 +1,139 @@
+"""Hand controller + motor driver together, on MockFactory pins with a pretend hand.
+
+The real nodes talk over the real topics (/hand/command, /hand/setpoints, /hand/status,
+/hand/motor_states); a physics node turns the driver's H-bridge outputs into encoder edges.
+"""
+
+import threading
+import time
+
+from amph_control.hand_controller_node import HandControllerNode
+from amph_control.mock_hand import FirstOrderMotor, MockHand
+from amph_control.motor_driver import make_pin_factory
+from amph_control.motor_driver_node import MotorDriverNode
+from amph_control.postures import load_postures, MOTOR_NAMES
+from amph_msgs.msg import HandCommand
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from std_msgs.msg import String
+
+TABLE = load_postures()
+
+
+class System:
+    """Controller, driver, physics and a command/fault probe, each on its own thread."""
+
+    def __init__(self, models=None):
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.factory = make_pin_factory('mock')
+        self.controller = HandControllerNode(context=self.context)
+        self.driver = MotorDriverNode(pin_factory=self.factory, context=self.context)
+        self.hand = MockHand(self.driver.core, self.factory, models=models)
+        self.probe = Node('safety_probe', context=self.context)
+        self.command_pub = self.probe.create_publisher(HandCommand, '/hand/command',
+                                                       QoSProfile(depth=10))
+        self.faults = []
+        self.probe.create_subscription(String, '/motor_driver/faults',
+                                       lambda m: self.faults.append(m.data),
+                                       QoSProfile(depth=10))
+        self.probe.create_timer(0.005, lambda: self.hand.advance(0.005))
+        self.executors, self.threads = [], []
+        for node in (self.controller, self.driver, self.probe):
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(node)
+            thread = threading.Thread(target=executor.spin, daemon=True)
+            thread.start()
+            self.executors.append(executor)
+            self.threads.append(thread)
+        assert self.wait(lambda: self.command_pub.get_subscription_count() >= 2)
+
+    def wait(self, condition, timeout=8.0):
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.002)
+        return True
+
+    def command(self, action, grasp=''):
+        self.command_pub.publish(HandCommand(action=action, grasp=grasp, source='test'))
+
+    def angles(self):
+        return self.driver.core.states()[1]
+
+    def close(self):
+        for executor in self.executors:
+            executor.shutdown()
+        for thread in self.threads:
+            thread.join(timeout=5)
+        for node in (self.controller, self.driver, self.probe):
+            node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def system():
+    s = System()
+    yield s
+    s.close()
+
+
+def near(values, targets, tol):
+    return all(abs(v - t) <= tol for v, t in zip(values, targets))
+
+
+def test_a_grasp_reaches_the_posture_through_the_driver(system):
+    system.command(HandCommand.GRASP, 'pinch')
+    target = TABLE['pinch'].targets
+    assert system.wait(lambda: near(system.angles(), target, 0.05))
+    assert system.wait(lambda: system.controller.core.state == 'holding')
+
+
+def test_stop_halts_the_real_motors_mid_grasp_and_open_resumes(system):
+    system.command(HandCommand.GRASP, 'cylindrical')
+    assert system.wait(lambda: system.angles()[1] > 1.5)
+    system.command(HandCommand.STOP)
+    assert system.wait(lambda: system.hand.outputs() == [0.0] * 6, timeout=1.0)
+    assert system.wait(lambda: system.controller.core.state == 'stopped')
+    time.sleep(0.15)                                      # coast to rest
+    held = system.angles()
+    time.sleep(0.4)
+    assert near(system.angles(), held, 0.02)             # nothing moves while stopped
+    assert max(held) < 5.5
+    assert system.hand.outputs() == [0.0] * 6
+    system.command(HandCommand.OPEN)
+    assert system.wait(lambda: near(system.angles(), [0.0] * 6, 0.05))
+    assert system.wait(lambda: system.controller.core.state == 'open')
+
+
+def test_power_down_opens_then_the_driver_turns_the_motors_off(system):
+    system.command(HandCommand.GRASP, 'hook')
+    assert system.wait(lambda: system.controller.core.state == 'holding')
+    system.command(HandCommand.POWER_DOWN)
+    assert system.wait(lambda: not system.driver.core.enabled)
+    assert near(system.angles(), [0.0] * 6, 0.15)        # it opened first
+    assert system.wait(lambda: system.hand.outputs() == [0.0] * 6)
+    system.command(HandCommand.GRASP, 'tripod')
+    assert system.wait(lambda: system.driver.core.enabled)
+    assert system.wait(lambda: near(system.angles(), TABLE['tripod'].targets, 0.05))
+
+
+def test_an_object_in_the_way_stalls_one_motor_which_is_cut_and_reported():
+    models = [FirstOrderMotor() for _ in MOTOR_NAMES]
+    models[2].blocked_above = 2.0                         # the middle finger meets an object
+    system = System(models=models)
+    try:
+        system.command(HandCommand.GRASP, 'cylindrical')
+        assert system.wait(lambda: any('middle_flex stalled' in f for f in system.faults))
+        assert system.wait(lambda: system.hand.outputs()[2] == 0.0)
+        assert system.wait(lambda: near(system.angles()[:2], TABLE['cylindrical'].targets[:2],
+                                        0.05))
+        system.command(HandCommand.OPEN)
+        assert system.wait(lambda: near(system.angles(), [0.0] * 6, 0.05))
+    finally:
+        system.close()
