@@ -1,5 +1,7 @@
 """Sources: gesture scripts, replay of real recordings, seeded synthetic data, Myo checks."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -88,3 +90,87 @@ def test_sample_integrity_finds_repeats_and_losses():
         chk.packet(rng.integers(-50, 50, (2, 8)), t)
         t += 0.01 / 0.7
     assert chk.missing > 30 and 'missing' in kinds
+
+
+def _fake_ble(monkeypatch, found=True, packets=()):
+    """Stand-ins for bleak and pymyo (no radio here): a Myo that sends `packets`."""
+    import asyncio
+    import sys
+    import types
+
+    bleak = types.ModuleType('bleak')
+
+    class Scanner:
+        @staticmethod
+        async def find_device_by_filter(fn):
+            return 'myo-device' if found else None
+
+        @staticmethod
+        async def find_device_by_address(address):
+            return address if found else None
+
+    bleak.BleakScanner = Scanner
+
+    class Event:
+        def __init__(self):
+            self.callbacks = []
+
+        def register(self, cb):
+            self.callbacks.append(cb)
+            return cb
+
+    class Myo:
+        def __init__(self, device):
+            self.EMG = Event()
+
+        async def __aenter__(self):
+            return self
+
+        async def __aexit__(self, *exc):
+            return False
+
+        async def set_sleep_mode(self, mode):
+            pass
+
+        async def set_mode(self, emg_mode=None):
+            asyncio.get_running_loop().call_later(0.05, self._emit)
+
+        def _emit(self):
+            for pkt in packets:
+                for cb in self.EMG.callbacks:
+                    cb((tuple(pkt[:8]), tuple(pkt[8:])))
+
+    pymyo = types.ModuleType('pymyo')
+    pymyo.Myo = Myo
+    ptypes = types.ModuleType('pymyo.types')
+    ptypes.EmgMode = types.SimpleNamespace(EMG=2)
+    ptypes.SleepMode = types.SimpleNamespace(NEVER_SLEEP=1)
+    for name, mod in (('bleak', bleak), ('pymyo', pymyo), ('pymyo.types', ptypes)):
+        monkeypatch.setitem(sys.modules, name, mod)
+
+
+def test_myo_source_streams_packets_and_drops_repeats(monkeypatch):
+    rng = np.random.default_rng(1)
+    packets = [list(rng.integers(-100, 100, 16)) for _ in range(20)]
+    packets.insert(5, packets[4])                         # a repeated BLE notification
+    _fake_ble(monkeypatch, packets=packets)
+    kinds = []
+    src = sources.MyoSource(report=lambda k, t: kinds.append(k), timeout_s=5.0)
+    try:
+        rows = []
+        deadline = time.monotonic() + 5.0
+        while len(rows) < 40 and time.monotonic() < deadline:
+            rows += list(src.read(100))
+            time.sleep(0.02)
+        rows = np.array(rows)
+        assert rows.shape == (40, 8)                      # 20 packets x 2 samples
+        assert np.array_equal(rows[:2], np.reshape(packets[0], (2, 8)))
+        assert src.integrity.repeated == 2 and kinds == ['repeated']
+    finally:
+        src.close()
+
+
+def test_myo_source_without_armband_is_a_clear_error(monkeypatch):
+    _fake_ble(monkeypatch, found=False)
+    with pytest.raises(RuntimeError, match='no Myo armband: .*not found'):
+        sources.MyoSource(address='AA:BB', timeout_s=5.0)

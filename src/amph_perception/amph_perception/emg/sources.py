@@ -230,10 +230,13 @@ class MyoSource:
         if device is None:
             raise RuntimeError(f'armband {self.address or "(any Myo)"} not found')
         async with Myo(device) as myo:
-            @myo.bind(Myo.Event.EMG)
             def on_emg(emg):
                 self.on_packet(emg, time.monotonic())
 
+            if hasattr(getattr(myo, 'EMG', None), 'register'):
+                myo.EMG.register(on_emg)                 # pymyo >= 2: Event objects
+            else:
+                myo.bind(Myo.Event.EMG)(on_emg)          # older pymyo: decorator
             await myo.set_sleep_mode(SleepMode.NEVER_SLEEP)
             await myo.set_mode(emg_mode=EmgMode.EMG)
             self._ready.set()
