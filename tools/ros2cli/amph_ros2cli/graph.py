@@ -87,8 +87,8 @@ def discover(node, spin_time):
         snapshot = _graph_snapshot(node)
         if snapshot != last:
             last, changed = snapshot, now
-        others = [n for n, ns in snapshot[0] if (n, ns) != (node.get_name(),
-                                                           node.get_namespace())]
+        own = (node.get_name(), node.get_namespace())
+        others = [pair for pair in snapshot[0] if tuple(pair) != own]
         if others and now - changed >= SETTLE_TIME:
             return
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -3,12 +3,13 @@
 import sys
 
 from amph_ros2cli.graph import add_qos_arguments, apply_qos_arguments, cli_node
-from amph_ros2cli.graph import expand_topic, spin_for, wait_for_topic_type
+from amph_ros2cli.graph import expand_topic, wait_for_topic_type
 from amph_ros2cli.interfaces import get_message
 from amph_ros2cli.yaml_msg import message_to_yaml
 
 DEFAULT_TRUNCATE_LENGTH = 128
-TYPE_DISCOVERY_TIME = 4.0     # without a daemon: first contact can take one DDS announcement period
+EXPLICIT_TYPE_DISCOVERY_TIME = 1.0   # with TYPE given: only for choosing the QoS
+TYPE_DISCOVERY_TIME = 4.0     # no daemon: first contact can take a DDS announcement period
 
 
 def add_arguments(parser):
@@ -72,9 +73,9 @@ def main(args):
                 print(f'WARNING: topic [{topic}] does not appear to be published yet',
                       file=sys.stderr)
                 return 'Could not determine the type for the passed topic'
+        else:  # a little discovery, so the QoS can match the publishers (latched ones too)
+            wait_for_topic_type(node, topic, EXPLICIT_TYPE_DISCOVERY_TIME)
         msg_type = get_message(type_name)
-        if args.message_type is not None:
-            spin_for(node, 0.2)  # a little discovery, so the QoS matches the publishers
         truncate = None if args.full_length else args.truncate_length
         received = 0
 
