@@ -7,6 +7,7 @@ wait for the next tick); /hand/status goes out on every change (reliable, transi
 
 import sys
 
+from amph_common import GRASPS
 from amph_msgs.msg import GraspPrediction, HandCommand, HandStatus
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -105,12 +106,15 @@ class HandControllerNode(Node):
             self.get_logger().info(f'{self.core.state}: {self.core.message}')
 
     def _on_prediction(self, msg):
-        try:
-            index = int(msg.grasp_id)
-            confidence = float(msg.posteriors[index]) if index < len(msg.posteriors) else -1.0
-        except (TypeError, ValueError, IndexError):
-            confidence = -1.0
-        error = self.core.add_prediction(msg.grasp, confidence, stamp_seconds(msg.header.stamp),
+        index = int(msg.grasp_id)
+        name = msg.grasp.strip().lower() or (GRASPS[index] if index < len(GRASPS) else '')
+        if index >= len(GRASPS) or name != GRASPS[index]:
+            self.get_logger().warning(
+                f'prediction ignored: grasp {msg.grasp!r} does not match grasp_id {index}',
+                throttle_duration_sec=5.0)
+            return
+        confidence = float(msg.posteriors[index])
+        error = self.core.add_prediction(name, confidence, stamp_seconds(msg.header.stamp),
                                          self._now())
         if error:
             self.get_logger().warning(error, throttle_duration_sec=5.0)

@@ -159,10 +159,15 @@ def test_bad_commands_are_refused_and_the_node_carries_on(graph):
     probe.command(17, '', 'cli')
     assert harness.wait_for(lambda: 'unknown action 17' in probe.status().message)
     assert probe.status().state == 'open'
+    mismatched = GraspPrediction(grasp_id=GraspPrediction.PINCH, grasp='hook')
+    mismatched.posteriors = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    mismatched.header.stamp = probe.get_clock().now().to_msg()
+    probe.prediction_pub.publish(mismatched)
     bad = JointState(name=['wrist'], position=[1.0])
     probe.state_pub.publish(bad)
     probe.command(HandCommand.GRASP, 'pinch', 'nlu')
     assert harness.wait_for(lambda: probe.status().active_grasp == 'pinch')
+    assert controller.core.predictions == [] and controller.core.measured is None
 
 
 def test_bad_parameters_are_one_line_errors():
