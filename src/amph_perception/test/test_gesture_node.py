@@ -99,13 +99,17 @@ def test_replayed_fist_closes_and_spread_opens(harness):
 
 def test_bad_messages_are_skipped_and_silence_never_closes(harness):
     node = gesture_node(harness, command_map='spread:close')
-    msg = EmgSamples(sample_rate_hz=200.0, channel_count=7, data=[0.0] * 35)
-    harness.raw.publish(msg)
-    msg = EmgSamples(sample_rate_hz=200.0, channel_count=8, data=[float('nan')] * 40)
-    harness.raw.publish(msg)
-    msg = EmgSamples(sample_rate_hz=200.0, channel_count=8, data=[1.0] * 13)
-    harness.raw.publish(msg)
-    assert wait_for(lambda: node.decoder.counts['nan'] >= 1, 5.0)
+    assert wait_for(lambda: harness.raw.get_subscription_count() >= 1, 5.0)
+    bad = [EmgSamples(sample_rate_hz=200.0, channel_count=7, data=[0.0] * 35),
+           EmgSamples(sample_rate_hz=200.0, channel_count=8, data=[1.0] * 13),
+           EmgSamples(sample_rate_hz=0.0, channel_count=8, data=[1.0] * 40),
+           EmgSamples(sample_rate_hz=200.0, channel_count=8, data=[float('nan')] * 40)]
+
+    def published_and_counted():
+        for msg in bad:
+            harness.raw.publish(msg)
+        return node.decoder.counts['nan'] >= 1
+    assert wait_for(published_and_counted, 5.0)
     assert harness.gestures == [] and harness.commands == []
     # the mapping parameter: spread now closes, fist does nothing
     source_node(harness, source='replay', repetition=2, loop=False,
@@ -164,6 +168,7 @@ def test_without_a_model_a_full_calibration_makes_one(harness, tmp_path):
     future = client.call_async(Calibrate.Request(gestures=['rest', 'fist', 'spread'],
                                                  seconds_per_gesture=1.0))
     assert wait_for(lambda: node._routine is not None, 5.0)
+    assert wait_for(lambda: harness.raw.get_subscription_count() >= 1, 5.0)
     src = SyntheticSource('rest:1.3,fist:1.3,spread:1.3,rest:1.0', seed=9, loop=False)
     seq = 0
     while not future.done() and not src.finished:
