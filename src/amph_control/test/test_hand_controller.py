@@ -174,7 +174,8 @@ def test_stop_is_accepted_in_every_moving_state(state_setup):
     now = 0.0
     if state_setup != 'open':
         ctrl.command('grasp', 'tripod', 'gui', now=now)
-        now = run(ctrl, now, 0.2 if state_setup == 'grasping' else 2.0)
+        duration = max(TABLE['tripod'].targets) / TABLE['tripod'].speed
+        now = run(ctrl, now, 0.4 * duration if state_setup == 'grasping' else 2.0)
     if state_setup == 'opening':
         ctrl.command('open', source='emg', now=now)
         now = run(ctrl, now, 0.1)
