@@ -236,6 +236,19 @@ def main(argv=None):
     result['baseline_hudgins'] = evaluate(recs, {'features': F.HUDGINS},
                                           calibration_gesture='fist', all_gestures=False)
 
+    # for scale: whole-electrode rotation only (no reversal), as in the issue's baseline
+    from amph_perception.emg.dataset import split_quarter
+    rot = {}
+    for feats in (F.HUDGINS, None):
+        key = 'hudgins' if feats else 'default'
+        mdl = train(recs, {0, 1, 2}, **({'features': feats} if feats else {}))
+        score = {g: split_quarter(recs[(3, g)])[1] for g in GESTURES}
+        rot[key] = {}
+        for g in ACTIVE:
+            mdl.realign({g: split_quarter(recs[(3, g)])[0]}, allow_flip=False)
+            rot[key][g] = mdl.accuracy(score)
+    result['rep3_rotation_only_realigned'] = rot
+
     model = train(recs, {0, 1, 2})
     base = train(recs, {0, 1, 2}, features=F.HUDGINS)
     slow = model.copy()
@@ -269,6 +282,8 @@ def main(argv=None):
               f'{acc["realigned"][rep]:8.3f} {hud[rep]:8.3f}')
     print('realigned rep 3 by calibration gesture:',
           {g: round(v, 3) for g, v in acc['realigned_by_gesture']['3'].items()})
+    print('rep 3 re-aligned by rotation only (no reversal):',
+          {k: {g: round(a, 3) for g, a in v.items()} for k, v in rot.items()})
     for k, v in result['window_cost'].items():
         print(f'window cost {k}: median {v["median_ms"]:.3f} ms, p99 {v["p99_ms"]:.3f} ms')
     for k, v in delay.items():

@@ -9,6 +9,12 @@ maps raw samples of the new donning into the frame of the trained model: x_model
 The transform is chosen by matching the calibration gesture's mean log-MAV pattern across
 channels to the trained model's pattern of the same gesture, up to a common gain (an
 additive offset in log space, so a weaker or stronger contraction does not matter).
+
+Measured on libemg's Myo recordings: repetition 3 is the band put on reversed (electrode
+k of the model sits at 6 - k). Rotations alone re-align it to 26-71% window accuracy
+depending on the calibration gesture; with reversal allowed, one fist, spread or wave_in
+(first quarter of its recording) gives 99.5%; wave_out, weak in that repetition, 55%.
+Fractional shifts (step < 1) are available but measured slightly worse on this data.
 """
 
 import numpy as np
