@@ -15,6 +15,7 @@ import time
 from amph_msgs.msg import GraspModel, HandCommand
 from amph_msgs.srv import Retrain
 from ament_index_python.packages import get_package_share_directory
+from rcl_interfaces.msg import ParameterDescriptor
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -61,6 +62,8 @@ class Graph:
         self.model.publish(GraspModel(version='v7-test', class_names=['hook', 'pinch'],
                                       weights=list(range(200)), num_examples=42))
         self.node.create_service(Retrain, '/test/retrain', self._retrain)
+        self.node.declare_parameter('fallback', 'cylindrical', ParameterDescriptor(
+            description='grasp used when none is predicted'))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -245,6 +248,20 @@ def test_service_call(graph):
     assert bad.returncode == 1
     assert bad.stderr.strip() == \
         "Failed to populate field: 'Retrain_Request' object has no attribute 'mdoe'"
+
+
+def test_param_list_get_describe(graph):
+    node = '/ros2cli_test/fixture_node'
+    listed = ros2('param', 'list', node)
+    assert listed.returncode == 0, listed.stderr
+    assert '  fallback' in listed.stdout.splitlines()
+    assert listed.stdout.splitlines() == sorted(listed.stdout.splitlines())
+    got = ros2('param', 'get', node, 'fallback')
+    assert (got.returncode, got.stdout) == (0, 'String value is: cylindrical\n')
+    described = ros2('param', 'describe', node, 'fallback')
+    assert described.stdout.splitlines()[:4] == [
+        'Parameter name: fallback', '  Type: string',
+        '  Description: grasp used when none is predicted', '  Constraints:']
 
 
 def test_interface_show():

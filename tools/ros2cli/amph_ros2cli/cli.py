@@ -18,22 +18,30 @@ VERBS = {
         'call': ('service_call', 'Call a service'),
     },
     'node': {'list': ('node_list', 'Output a list of available nodes')},
+    'param': {
+        'list': ('param:list', 'Output a list of available parameters'),
+        'get': ('param:get', 'Get parameter'),
+        'describe': ('param:describe', 'Show descriptive information about declared '
+                     'parameters'),
+    },
     'interface': {'show': ('interface_show', 'Output the interface definition')},
 }
 COMMAND_HELP = {
     'topic': 'Various topic related sub-commands',
     'service': 'Various service related sub-commands',
     'node': 'Various node related sub-commands',
+    'param': 'Various param related sub-commands',
     'interface': 'Show information about ROS interfaces',
 }
 
 
 def _add_verb(subparsers, name, spec):
     module_name, help_text = spec
+    module_name, _, prefix = module_name.partition(':')   # 'param:get': param.get_main
     module = importlib.import_module(f'amph_ros2cli.{module_name}')
     parser = subparsers.add_parser(name, help=help_text, description=help_text)
-    module.add_arguments(parser)
-    parser.set_defaults(_main=module.main)
+    getattr(module, f'add_{prefix}_arguments' if prefix else 'add_arguments')(parser)
+    parser.set_defaults(_main=getattr(module, f'{prefix}_main' if prefix else 'main'))
     return parser
 
 
