@@ -3,6 +3,8 @@
 The lines are read from src/amph_control/README.md (so the documentation cannot drift from
 what is tested) and run with the workspace's `ros2` command against a hand controller node
 in this process; a pretend classifier streams fresh predictions so CLOSE has one to use.
+The sentence line is checked to arrive on /nlu/text and to be understood as a tripod grasp by
+amph_language's understander (the core the NLU node runs).
 """
 
 import os
@@ -14,6 +16,7 @@ import threading
 import time
 
 from amph_control.hand_controller_node import HandControllerNode
+from amph_language.nlu import Understander
 from amph_msgs.msg import GraspPrediction, HandStatus
 import rclpy
 from rclpy.context import Context
@@ -108,6 +111,8 @@ def test_readme_lines_drive_a_live_controller():
                 sentence = re.search(r"data: '([^']*)'", payload).group(1)
                 typed(line, lambda s: True)
                 assert wait_for(lambda: sentence in watcher.texts)
+                understood = Understander().understand(sentence)   # what the NLU node does
+                assert (understood.action, understood.grasp) == ('grasp', 'tripod')
                 continue
             action = int(re.search(r'action: (\d)', payload).group(1))
             grasp = re.search(r'grasp: (\w+)', payload)
