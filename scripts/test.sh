@@ -16,14 +16,26 @@ grep -E "^(Starting|Finished|Failed)|passed|failed|error" log/colcon-test.txt | 
 colcon test-result --all --verbose > log/colcon-test-result.txt 2>&1
 tail -n 25 log/colcon-test-result.txt
 
-echo "== pytest tests/ (multi-node and end-to-end)"
-python -m pytest tests -p no:cacheprovider --timeout=900 -q --junitxml=log/tests-junit.xml
-tests_rc=$?
+echo "== pytest tests/ (multi-node and end-to-end; one process per file, so no rclpy state is shared)"
+tests_rc=0
+mkdir -p log/tests
+rm -f log/tests/*.xml
+for file in tests/test_*.py; do
+  name=$(basename "$file" .py)
+  python -m pytest "$file" -p no:cacheprovider --timeout=900 -q -o junit_family=xunit2 \
+    --junitxml="log/tests/$name.xml" > "log/tests/$name.txt" 2>&1
+  rc=$?
+  printf '%-45s %s\n' "$name" "$(tail -n 1 "log/tests/$name.txt")"
+  if [ "$rc" -ne 0 ]; then
+    tests_rc=1
+    grep -E "^(FAILED|ERROR)" "log/tests/$name.txt" | head -20
+  fi
+done
 
 summary=$(python - <<'PY'
 import glob, xml.etree.ElementTree as ET
 passed = failed = skipped = 0
-for path in glob.glob('build/*/pytest.xml') + glob.glob('build/*/test_results/**/*.xml', recursive=True) + ['log/tests-junit.xml']:
+for path in glob.glob('build/*/pytest.xml') + glob.glob('build/*/test_results/**/*.xml', recursive=True) + glob.glob('log/tests/*.xml'):
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError):
