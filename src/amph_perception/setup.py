@@ -29,7 +29,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*')),
     ] + tree('data') + tree('launch'),
     install_requires=['setuptools'],
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='AMPH developers',
     maintainer_email='amph@example.com',
