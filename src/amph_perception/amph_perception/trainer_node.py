@@ -54,6 +54,9 @@ class TrainerNode(Node):
                         'is empty')
         train_on_start = param('train_on_start', False, 'run a FULL retrain at start when '
                                'there is no model yet')
+        threads = param('threads', 1, 'torch threads used for training')
+        import torch
+        torch.set_num_threads(max(1, int(threads)))
         self.store = DatasetStore(os.path.expanduser(data_dir))
         self.versions = ModelVersions(os.path.expanduser(models_dir))
         self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest)

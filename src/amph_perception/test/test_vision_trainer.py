@@ -66,7 +66,7 @@ def test_adaptation_learns_new_object_without_forgetting():
     before_old = evaluate(base, x_test[~banana], y_test[~banana])['accuracy']
     before_banana = evaluate(base, x_test[banana], y_test[banana])['mean_true_posterior']
     x_new, y_new, _ = _data(('011_banana',), 10, seed=5)
-    adapted = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe(epochs=6))
+    adapted = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe())
     after_old = evaluate(adapted, x_test[~banana], y_test[~banana])['accuracy']
     after_banana = evaluate(adapted, x_test[banana], y_test[banana])
     assert after_banana['mean_true_posterior'] > before_banana + 0.2

@@ -24,6 +24,15 @@ class PaperMLP(nn.Module):
         """Return logits (N, 6) of a batch (N, 3, 60, 80)."""
         return self.net(x)
 
+    def embed(self, x):
+        """Return the last hidden layer (N, 50): what the output layer sees."""
+        return self.net[:-1](x)
+
+    @property
+    def head(self):
+        """The output layer (50 -> 6)."""
+        return self.net[-1]
+
 
 def _block(cin, cout, stride):
     return [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False),
@@ -44,11 +53,14 @@ class GraspCNN(nn.Module):
             *_block(4 * w, 4 * w, 1))
         self.head = nn.Linear(8 * w, num_classes)
 
+    def embed(self, x):
+        """Return the pooled features (N, 8 * width): what the output layer sees."""
+        f = self.features(x)
+        return torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3))], dim=1)
+
     def forward(self, x):
         """Return logits (N, 6) of a batch (N, 3, 60, 80)."""
-        f = self.features(x)
-        pooled = torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3))], dim=1)
-        return self.head(pooled)
+        return self.head(self.embed(x))
 
 
 #: Architecture names as carried by amph_msgs/GraspModel.architecture.

@@ -36,17 +36,17 @@ class Recipe:
 
 @dataclass
 class AdaptRecipe:
-    """How to adapt a trained network to new examples."""
+    """How to adapt a trained network to new examples (output layer only)."""
 
-    epochs: int = 8
-    batch_size: int = 32
-    lr: float = 1e-3
-    replay_ratio: float = 3.0
-    augment: bool = True
+    steps: int = 200
+    lr: float = 0.01
+    new_weight: float = 4.0
+    anchor: float = 0.05
+    max_replay: int = 2000
     seed: int = 0
 
 
-DEFAULT_RECIPE = Recipe('cnn', epochs=20, batch_size=32, lr=3e-3, weight_decay=1e-4,
+DEFAULT_RECIPE = Recipe('cnn', epochs=30, batch_size=64, lr=4e-3, weight_decay=1e-4,
                         augment=True)
 PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_decay=0.0,
                       augment=False)
@@ -248,11 +248,24 @@ def balanced_replay(labels, count, rng):
     return picks[:count]
 
 
-def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
-    """Return a copy of `model` fine-tuned on new examples plus a replay of old ones.
+def embed_inputs(model, inputs, batch_size=256):
+    """Return the features (N, D) that the output layer of `model` sees."""
+    model.eval()
+    out = []
+    with torch.inference_mode():
+        for i in range(0, len(inputs), batch_size):
+            out.append(model.embed(torch.as_tensor(inputs[i:i + batch_size])))
+    return torch.cat(out) if out else torch.zeros(0)
 
-    Batch-norm statistics stay frozen, the replay is class-balanced and is redrawn every
-    epoch, so accuracy on the objects not in the new examples is kept.
+
+def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
+    """Return a copy of `model` whose output layer is refitted to new and old examples.
+
+    The feature layers stay fixed, so what the network has learnt about other objects is
+    kept; the output layer is refitted on the new examples (weighted by new_weight) together
+    with the old ones (all of them up to max_replay, class-balanced beyond), with class
+    weights and a pull towards the previous output layer. Cost: one forward pass per example
+    plus a few hundred steps on small feature vectors.
     """
     recipe = recipe or AdaptRecipe()
     new_inputs = np.asarray(new_inputs, np.float32)
@@ -261,34 +274,30 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     old_labels = np.asarray(old_labels, np.int64)
     if len(new_labels) == 0:
         raise ValueError('no new examples to adapt from')
-    torch.manual_seed(recipe.seed)
-    gen = torch.Generator().manual_seed(recipe.seed)
     rng = np.random.default_rng(recipe.seed)
-    out = copy.deepcopy(model)
-    opt = torch.optim.AdamW(out.parameters(), lr=recipe.lr, weight_decay=0.0)
-    loss_fn = nn.CrossEntropyLoss()
-    x_new = torch.as_tensor(new_inputs)
-    y_new = torch.as_tensor(new_labels)
-    n_replay = int(round(recipe.replay_ratio * len(new_labels)))
-    for epoch in range(recipe.epochs):
-        rep = balanced_replay(old_labels, n_replay, rng)
-        x = torch.cat([x_new, torch.as_tensor(old_inputs[rep])])
-        y = torch.cat([y_new, torch.as_tensor(old_labels[rep])])
-        perm = torch.randperm(len(x), generator=gen)
-        out.train()
-        for m in out.modules():
-            if isinstance(m, nn.BatchNorm2d):
-                m.eval()
-        for b in range(0, len(x), recipe.batch_size):
-            idx = perm[b:b + recipe.batch_size]
-            if len(idx) < 2:
-                continue
-            xb = augment_batch(x[idx], gen) if recipe.augment else x[idx]
-            loss = loss_fn(out(xb), y[idx])
-            if not torch.isfinite(loss):
-                raise RuntimeError(f'adaptation diverged (loss {float(loss)})')
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
+    torch.manual_seed(recipe.seed)
+    if len(old_labels) > recipe.max_replay:
+        keep = balanced_replay(old_labels, recipe.max_replay, rng)
+        old_inputs, old_labels = old_inputs[keep], old_labels[keep]
+    out = copy.deepcopy(model).eval()
+    feats = embed_inputs(out, np.concatenate([new_inputs, old_inputs]))
+    y = torch.as_tensor(np.concatenate([new_labels, old_labels]))
+    counts = torch.bincount(y, minlength=len(GRASPS)).float()
+    class_w = torch.where(counts > 0, counts.sum() / counts.clamp(min=1), torch.zeros_like(counts))
+    sample_w = class_w[y]
+    sample_w[:len(new_labels)] *= recipe.new_weight
+    sample_w = sample_w / sample_w.sum()
+    head = out.head
+    anchor = [p.detach().clone() for p in head.parameters()]
+    opt = torch.optim.Adam(head.parameters(), lr=recipe.lr)
+    for _ in range(recipe.steps):
+        loss = (nn.functional.cross_entropy(head(feats), y, reduction='none') * sample_w).sum()
+        loss = loss + recipe.anchor * sum(((p - a) ** 2).sum()
+                                          for p, a in zip(head.parameters(), anchor))
+        if not torch.isfinite(loss):
+            raise RuntimeError(f'adaptation diverged (loss {float(loss)})')
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
     out.eval()
     return out

@@ -1,0 +1,320 @@
+"""Grasp classifier benchmark: the paper's adaptation experiment, speed and memory.
+
+    python bench/bench_vision.py --data out/render/train --test out/render/test
+    python bench/bench_vision.py            # no data: synthetic shapes (reported as such)
+
+Trains each model (the default CNN, the paper's MLP baseline) on six objects, then adds
+banana examples 20 at a time (fast adaptation) up to 120, evaluating all seven objects on
+held-out views after each step: probability of the desired grasp and the correct-grasp rate.
+Also inference time per frame on one thread, full retrain time on all images, fast
+adaptation time, peak memory of each. Writes out/bench/vision.json and
+docs/img/vision_adaptation.png.
+"""
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import platform
+import resource
+import sys
+import time
+
+import numpy as np
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+NEW_OBJECT = '011_banana'
+# The paper's figures (Esponda & Howard 2018): p(desired grasp) before / after 20 / after 120.
+PAPER = {'011_banana': {0: 0.0, 20: 0.16, 120: 0.78}, '031_spoon': {0: 0.0, 120: 0.45},
+         '062_dice': {0: 0.10, 120: 0.29}}
+
+
+def load_set(folder):
+    """Return (images, object names) of a dataset folder whose sidecars name the object."""
+    from amph_perception.vision.dataset import list_examples, load_examples
+    images, _labels, objects, skipped = load_examples(list_examples(folder))
+    if any(not o for o in objects):
+        raise SystemExit(f'bench_vision: {folder}: some examples have no "object" in their '
+                         f'JSON sidecar')
+    return images, objects, len(skipped)
+
+
+def get_data(args):
+    """Return train images/objects, test images/objects and a description of the data."""
+    from amph_perception.vision import synthetic
+    if not args.data:
+        tr = synthetic.make_set(args.per_object, 1)
+        te = synthetic.make_set(max(10, args.per_object // 3), 2)
+        return tr[0], tr[1], te[0], te[1], {
+            'kind': 'synthetic coloured shapes (NOT rendered YCB images)',
+            'train': f'{args.per_object} per object, seed 1', 'test': 'seed 2'}
+    images, objects, bad = load_set(args.data)
+    if args.test:
+        t_images, t_objects, t_bad = load_set(args.test)
+        return images, objects, t_images, t_objects, {
+            'kind': 'rendered', 'train': os.path.abspath(args.data),
+            'test': os.path.abspath(args.test), 'unreadable': bad + t_bad}
+    # No separate held-out views: keep the last quarter of each object's images aside.
+    objects = np.array(objects)
+    keep, hold = [], []
+    for obj in sorted(set(objects)):
+        idx = np.flatnonzero(objects == obj)
+        cut = int(round(len(idx) * 0.75))
+        keep.extend(idx[:cut])
+        hold.extend(idx[cut:])
+    return ([images[i] for i in keep], list(objects[keep]), [images[i] for i in hold],
+            list(objects[hold]), {'kind': 'rendered, split 75/25 per object',
+                                  'train': os.path.abspath(args.data), 'unreadable': bad})
+
+
+def per_object(model, x, y, objects):
+    """Return {object: {p_desired, correct}} on held-out views."""
+    from amph_perception.vision.classifier import posteriors_of
+    post = posteriors_of(model, x)
+    out = {}
+    for obj in sorted(set(objects)):
+        m = objects == obj
+        out[obj] = {'p_desired': float(post[m, y[m]].mean()),
+                    'correct': float((post[m].argmax(1) == y[m]).mean()), 'n': int(m.sum())}
+    out['_all'] = {'correct': float((post.argmax(1) == y).mean()), 'n': int(len(y))}
+    return out
+
+
+def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
+    """Train on six objects, add the new object `step` at a time; return the curve."""
+    import torch
+
+    from amph_perception.vision.trainer import (AdaptRecipe, adapt, recipe_for,
+                                                train_default, train_paper)
+    torch.set_num_threads(1)
+    base_mask = objs != NEW_OBJECT
+    new_idx = np.flatnonzero(~base_mask)
+    recipe = recipe_for(arch)
+    recipe.seed = seed
+    t0 = time.perf_counter()
+    if arch == 'paper_mlp':
+        model = train_paper(x[base_mask], y[base_mask], recipe).model
+    else:
+        model = train_default(x[base_mask], y[base_mask], recipe, holdout=0).model
+    base_s = time.perf_counter() - t0
+    steps = [{'new_examples': 0, 'objects': per_object(model, xt, yt, objt)}]
+    old_x, old_y = x[base_mask], y[base_mask]
+    adapt_times = []
+    for k in range(step, len(new_idx) + 1, step):
+        chunk = new_idx[k - step:k]
+        t0 = time.perf_counter()
+        model = adapt(model, x[chunk], y[chunk], old_x, old_y, AdaptRecipe(seed=seed + k))
+        adapt_times.append(time.perf_counter() - t0)
+        old_x = np.concatenate([old_x, x[chunk]])
+        old_y = np.concatenate([old_y, y[chunk]])
+        steps.append({'new_examples': k, 'objects': per_object(model, xt, yt, objt)})
+        print(f'  {arch}: +{k} {NEW_OBJECT}: ' + ' '.join(
+            f'{o[:8]} {v["correct"]:.2f}' for o, v in steps[-1]['objects'].items()
+            if o != '_all'), flush=True)
+    return {'base_train_s': base_s, 'adapt_s': adapt_times, 'steps': steps}
+
+
+def goals(curve):
+    """Return the default model's goals and whether they are met."""
+    steps = curve['steps']
+    final = steps[-1]['objects']
+    first = next((s for s in steps if s['new_examples'] >= 20), steps[-1])['objects']
+    start = steps[0]['objects']
+    drops = {o: max(0.0, max(start[o]['correct'] - s['objects'][o]['correct']
+                             for s in steps)) * 100
+             for o in start if o not in ('_all', NEW_OBJECT)}
+    worst = min(final[o]['correct'] for o in final if o != '_all')
+    return {
+        'all_seven_correct_at_end': {'value': worst, 'goal': '>= 0.98', 'met': worst >= 0.98},
+        'banana_correct_after_20': {'value': first[NEW_OBJECT]['correct'], 'goal': '>= 0.90',
+                                    'met': first[NEW_OBJECT]['correct'] >= 0.90},
+        'max_drop_other_objects_points': {'value': max(drops.values()), 'per_object': drops,
+                                          'goal': '<= 2', 'met': max(drops.values()) <= 2},
+    }
+
+
+def _child(task, arch, payload, queue):
+    """Run one measured task in a fresh process; report time and peak memory."""
+    import torch
+    torch.set_num_threads(payload['threads'])
+    from amph_perception.vision.classifier import GraspClassifier
+    from amph_perception.vision.models import build_model
+    from amph_perception.vision.trainer import adapt, AdaptRecipe, recipe_for, train_default
+    data = np.load(payload['npz'])
+    x, y = data['x'], data['y']
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    out = {}
+    if task == 'infer':
+        clf = GraspClassifier(build_model(arch), arch)
+        img = data['frame']
+        for _ in range(20):
+            clf.predict(img)
+        times = []
+        for _ in range(payload['frames']):
+            t0 = time.perf_counter()
+            clf.predict(img)
+            times.append((time.perf_counter() - t0) * 1e3)
+        out = {'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95))}
+    elif task == 'train':
+        recipe = recipe_for(arch)
+        t0 = time.perf_counter()
+        train_default(x, y, recipe, holdout=0.25)  # the trainer node's FULL retrain
+        out = {'seconds': time.perf_counter() - t0, 'images': int(len(y)),
+               'epochs': recipe.epochs}
+    elif task == 'adapt':
+        model = build_model(arch).eval()
+        n = payload['newest']
+        t0 = time.perf_counter()
+        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe())
+        out = {'seconds': time.perf_counter() - t0, 'new_examples': n}
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    out.update(peak_rss_mb=peak / 1024, increase_mb=(peak - base) / 1024)
+    queue.put(out)
+
+
+def measure(task, arch, payload):
+    """Run `_child` in a spawned process and return its report."""
+    ctx = mp.get_context('spawn')
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(task, arch, payload, queue))
+    proc.start()
+    result = queue.get(timeout=900)
+    proc.join()
+    return result
+
+
+def plot(result, path):
+    """Plot p(desired grasp) per object and step for each model, beside the paper."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    archs = list(result['models'])
+    fig, axes = plt.subplots(1, len(archs), figsize=(6 * len(archs), 4.5), squeeze=False)
+    for ax, arch in zip(axes[0], archs):
+        steps = result['models'][arch]['steps']
+        ks = [s['new_examples'] for s in steps]
+        objs = [o for o in steps[0]['objects'] if o != '_all']
+        for i, obj in enumerate(objs):
+            line, = ax.plot(ks, [s['objects'][obj]['p_desired'] for s in steps], 'o-',
+                            label=obj, lw=2.5 if obj == NEW_OBJECT else 1.2)
+            if obj in PAPER:
+                px = sorted(PAPER[obj])
+                ax.plot(px, [PAPER[obj][k] for k in px], 'x--', color=line.get_color(),
+                        alpha=0.6, label=f'{obj} (paper)')
+        ax.set_title(f'{arch}: p(desired grasp) on held-out views')
+        ax.set_xlabel(f'{NEW_OBJECT} examples added')
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=7, loc='lower right')
+    fig.suptitle(f'data: {result["data"]["kind"]}', fontsize=9)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None):
+    """Run the benchmark."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--data', help='training pool DIR/<grasp>/<id>.png (+ .json object)')
+    parser.add_argument('--test', help='held-out views (same layout); default: 25%% of --data')
+    parser.add_argument('--per-object', type=int, default=120, help='synthetic images/object')
+    parser.add_argument('--step', type=int, default=20, help='new-object examples per step')
+    parser.add_argument('--arch', nargs='+', default=['cnn', 'paper_mlp'])
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'vision.json'))
+    parser.add_argument('--plot', default=os.path.join(TOP, 'docs', 'img',
+                                                       'vision_adaptation.png'))
+    args = parser.parse_args(argv)
+    from amph_common import GRASPS
+
+    from amph_perception.vision import PAPER_OBJECT_GRASPS
+    from amph_perception.vision.preprocess import preprocess_batch
+    images, objects, t_images, t_objects, data_info = get_data(args)
+    unknown = sorted(set(objects) - set(PAPER_OBJECT_GRASPS))
+    if unknown or NEW_OBJECT not in objects:
+        raise SystemExit(f'bench_vision: need the seven paper objects; unknown {unknown}, '
+                         f'{NEW_OBJECT} present: {NEW_OBJECT in objects}')
+    objs, objt = np.array(objects), np.array(t_objects)
+    y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[o]) for o in objs])
+    yt = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[o]) for o in objt])
+    x, xt = preprocess_batch(images), preprocess_batch(t_images)
+    # Banana examples in a fixed random order (the order the wearer would show them).
+    order = np.random.default_rng(args.seed).permutation(len(y))
+    x, y, objs = x[order], y[order], objs[order]
+    print(f'data: {data_info["kind"]}: {len(y)} training images, {len(yt)} held-out',
+          flush=True)
+    result = {'machine': {'processor': platform.processor() or platform.machine(),
+                          'cpu_count': os.cpu_count(), 'python': sys.version.split()[0],
+                          'load_average_at_start': os.getloadavg()},
+              'data': dict(data_info, n_train=int(len(y)), n_test=int(len(yt)),
+                           per_object_train={o: int((objs == o).sum()) for o in set(objs)}),
+              'paper': PAPER, 'models': {}, 'speed': {}}
+    for arch in args.arch:
+        print(f'{arch}: adaptation experiment', flush=True)
+        result['models'][arch] = experiment(arch, x, y, objs, xt, yt, objt, args.step, args.seed)
+    npz = os.path.join(TOP, 'out', 'bench', 'vision_inputs.npz')
+    os.makedirs(os.path.dirname(npz), exist_ok=True)
+    np.savez(npz, x=x, y=y, frame=images[0])
+    for arch in args.arch:
+        print(f'{arch}: speed and memory', flush=True)
+        result['speed'][arch] = {
+            'inference_1_thread': measure('infer', arch, {'npz': npz, 'threads': 1,
+                                                          'frames': 300}),
+            'full_retrain_1_thread': measure('train', arch, {'npz': npz, 'threads': 1}),
+            'fast_adapt_1_thread': measure('adapt', arch, {'npz': npz, 'threads': 1,
+                                                           'newest': args.step})}
+    result['speed']['idle_process'] = measure('idle', 'cnn', {'npz': npz, 'threads': 1})
+    os.unlink(npz)
+    result['machine']['load_average_at_end'] = os.getloadavg()
+    if 'cnn' in result['models']:
+        result['goals'] = goals(result['models']['cnn'])
+        sp = result['speed']['cnn']
+        result['goals'].update({
+            'inference_ms': {'value': sp['inference_1_thread']['median_ms'], 'goal': '<= 2',
+                             'met': sp['inference_1_thread']['median_ms'] <= 2},
+            'full_retrain_s': {'value': sp['full_retrain_1_thread']['seconds'],
+                               'images': sp['full_retrain_1_thread']['images'],
+                               'goal': '<= 30 (840 images)',
+                               'met': sp['full_retrain_1_thread']['seconds'] <= 30},
+            'fast_adapt_s': {'value': sp['fast_adapt_1_thread']['seconds'], 'goal': '<= 2',
+                             'met': sp['fast_adapt_1_thread']['seconds'] <= 2}})
+    print_table(result)
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, 'w') as f:
+        json.dump(result, f, indent=1)
+    plot(result, args.plot)
+    print(f'wrote {args.out} and {args.plot}')
+    return 0
+
+
+def print_table(result):
+    """Print the adaptation table and the speed figures."""
+    for arch, curve in result['models'].items():
+        objs = [o for o in curve['steps'][0]['objects'] if o != '_all']
+        print(f'\n{arch}: p(desired grasp) / correct-grasp rate on held-out views')
+        print('added  ' + ' '.join(f'{o[:12]:>13s}' for o in objs))
+        for s in curve['steps']:
+            print(f'{s["new_examples"]:5d}  ' + ' '.join(
+                f'{s["objects"][o]["p_desired"]:6.2f}/{s["objects"][o]["correct"]:<6.2f}'
+                for o in objs))
+    m = result['machine']
+    print(f'\nspeed (machine: {m["processor"]}, {m["cpu_count"]} CPUs, load average '
+          f'{m["load_average_at_start"][0]:.1f} at start)')
+    for arch, sp in result['speed'].items():
+        if arch == 'idle_process':
+            print(f'  process with torch and the data loaded, idle: peak '
+                  f'{sp["peak_rss_mb"]:.0f} MB')
+            continue
+        inf, tr, ad = (sp['inference_1_thread'], sp['full_retrain_1_thread'],
+                       sp['fast_adapt_1_thread'])
+        print(f'  {arch:9s} inference {inf["median_ms"]:.2f} ms/frame (p95 {inf["p95_ms"]:.2f}, '
+              f'peak {inf["peak_rss_mb"]:.0f} MB) | full retrain {tr["seconds"]:.1f} s on '
+              f'{tr["images"]} images (peak {tr["peak_rss_mb"]:.0f} MB) | adapt '
+              f'{ad["seconds"]:.2f} s (peak {ad["peak_rss_mb"]:.0f} MB)')
+    for name, g in result.get('goals', {}).items():
+        print(f'  goal {name}: {g["value"]:.3f} (goal {g["goal"]}) '
+              f'{"MET" if g["met"] else "NOT MET"}')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
