@@ -35,6 +35,18 @@ def ros2(*args, timeout=30, env=None):
                           env=env)
 
 
+def ros2_all(*calls, timeout=60, env=None):
+    """Run several `ros2` calls concurrently (each waits mostly on discovery)."""
+    assert ROS2, 'no ros2 command on PATH: run `make setup`'
+    procs = [subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env) for args in calls]
+    results = []
+    for args, proc in zip(calls, procs):
+        out, err = proc.communicate(timeout=timeout)
+        results.append(subprocess.CompletedProcess(args, proc.returncode, out, err))
+    return results
+
+
 def wait_until(predicate, timeout=10.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -90,27 +102,30 @@ class Graph:
 @pytest.fixture(scope='module')
 def graph():
     g = Graph()
+    # Fast DDS's first contact with a new participant can take an announcement period (3 s);
+    # later ones are quick. Warm up once so every test sees the same, settled graph.
+    warm = ros2('node', 'list', '--spin-time', '10')
+    assert '/ros2cli_test/fixture_node' in warm.stdout.splitlines(), warm
     yield g
     g.close()
 
 
 def test_topic_list(graph):
-    out = ros2('topic', 'list', *SPIN)
+    out, typed = ros2_all(['topic', 'list', *SPIN], ['topic', 'list', '-t', *SPIN])
     assert out.returncode == 0, out.stderr
     names = out.stdout.split()
     assert {'/test/chatter', '/test/command', '/test/model'} <= set(names)
     assert names == sorted(names)
-    typed = ros2('topic', 'list', '-t', *SPIN).stdout.splitlines()
+    typed = typed.stdout.splitlines()
     assert '/test/chatter [std_msgs/msg/String]' in typed
     assert '/test/command [amph_msgs/msg/HandCommand]' in typed
 
 
 def test_node_and_service_list(graph):
-    nodes = ros2('node', 'list', *SPIN)
+    nodes, services = ros2_all(['node', 'list', *SPIN], ['service', 'list', '-t', *SPIN])
     assert nodes.returncode == 0, nodes.stderr
     assert '/ros2cli_test/fixture_node' in nodes.stdout.splitlines()
     assert not any(line.split('/')[-1].startswith('_') for line in nodes.stdout.splitlines())
-    services = ros2('service', 'list', '-t', *SPIN)
     assert services.returncode == 0, services.stderr
     lines = services.stdout.splitlines()
     assert '/test/retrain [amph_msgs/srv/Retrain]' in lines
@@ -136,17 +151,17 @@ def test_pub_once_reaches_the_subscriber_with_constants_and_stamp(graph):
 
 def test_pub_times_rate_and_bad_field(graph):
     before = len(graph.commands)
-    out = ros2('topic', 'pub', '-t', '3', '-r', '20', '/test/command', 'amph_msgs/msg/HandCommand',
-               '{action: 1, source: times}')
+    out, bad, wrong_type = ros2_all(
+        ['topic', 'pub', '-t', '3', '-r', '20', '/test/command', 'amph_msgs/msg/HandCommand',
+         '{action: 1, source: times}'],
+        ['topic', 'pub', '--once', '/test/command', 'amph_msgs/HandCommand', '{actoin: 1}'],
+        ['topic', 'pub', '--once', '/test/command', 'amph_msgs/HandCmd', '{}'])
     assert out.returncode == 0, out.stderr
     assert re.findall(r'^publishing #(\d+)', out.stdout, re.M) == ['1', '2', '3']
     assert wait_until(lambda: sum(m.source == 'times' for m in graph.commands[before:]) == 3)
-    bad = ros2('topic', 'pub', '--once', '/test/command', 'amph_msgs/HandCommand',
-               '{actoin: 1}')
     assert bad.returncode == 1
     assert bad.stderr.strip() == \
         "Failed to populate field: 'HandCommand' object has no attribute 'actoin'"
-    wrong_type = ros2('topic', 'pub', '--once', '/test/command', 'amph_msgs/HandCmd', '{}')
     assert wrong_type.returncode == 1 and len(wrong_type.stderr.strip().splitlines()) == 1
     assert 'The passed message type is invalid' in wrong_type.stderr
 
@@ -182,10 +197,10 @@ def test_pub_once_without_subscribers_can_give_up(graph):
 
 
 def test_echo_once_infers_the_type(graph):
-    out = ros2('topic', 'echo', '--once', '/test/chatter')
+    out, explicit = ros2_all(['topic', 'echo', '--once', '/test/chatter'],
+                             ['topic', 'echo', '--once', '/test/chatter', 'std_msgs/msg/String'])
     assert out.returncode == 0, out.stderr
     assert re.fullmatch(r"data: hello \d+\n---\n", out.stdout), out.stdout
-    explicit = ros2('topic', 'echo', '--once', '/test/chatter', 'std_msgs/msg/String')
     assert re.fullmatch(r"data: hello \d+\n---\n", explicit.stdout), explicit.stdout
 
 
@@ -201,13 +216,14 @@ def test_echo_latched_model_as_yaml_with_truncation(graph):
 
 def test_echo_timeout_and_unknown_topic(graph):
     start = time.monotonic()
-    quiet = ros2('topic', 'echo', '--timeout', '1', '/test/silent', 'std_msgs/String')
+    quiet, unknown = ros2_all(['topic', 'echo', '--timeout', '1', '/test/silent',
+                               'std_msgs/String'],
+                              ['topic', 'echo', '--timeout', '1', '/test/unknown'])
     assert quiet.returncode == 0 and quiet.stdout == ''
     assert time.monotonic() - start < 15
-    unknown = ros2('topic', 'echo', '--timeout', '1', '/test/silent')
     assert unknown.returncode == 1
     assert unknown.stderr.splitlines() == [
-        'WARNING: topic [/test/silent] does not appear to be published yet',
+        'WARNING: topic [/test/unknown] does not appear to be published yet',
         'Could not determine the type for the passed topic']
 
 
@@ -230,7 +246,8 @@ def test_hz_reports_the_talkers_rate(graph):
                          r'window: (\d+)\n', lines[first + 1])
     assert stats, lines[first + 1]
     assert 10.0 < rate < 30.0      # the talker publishes at 20 Hz
-    assert float(stats.group(1)) <= 1.0 / rate <= float(stats.group(2))
+    # the mean period lies between min and max (printed to 1 ms)
+    assert float(stats.group(1)) - 0.0005 <= 1.0 / rate <= float(stats.group(2)) + 0.0005
     assert int(stats.group(4)) >= 2
 
 
@@ -252,29 +269,30 @@ def test_service_call(graph):
 
 def test_param_list_get_describe(graph):
     node = '/ros2cli_test/fixture_node'
-    listed = ros2('param', 'list', node)
+    listed, got, described = ros2_all(['param', 'list', node],
+                                      ['param', 'get', node, 'fallback'],
+                                      ['param', 'describe', node, 'fallback'])
     assert listed.returncode == 0, listed.stderr
     assert '  fallback' in listed.stdout.splitlines()
     assert listed.stdout.splitlines() == sorted(listed.stdout.splitlines())
-    got = ros2('param', 'get', node, 'fallback')
     assert (got.returncode, got.stdout) == (0, 'String value is: cylindrical\n')
-    described = ros2('param', 'describe', node, 'fallback')
     assert described.stdout.splitlines()[:4] == [
         'Parameter name: fallback', '  Type: string',
         '  Description: grasp used when none is predicted', '  Constraints:']
 
 
 def test_interface_show():
-    out = ros2('interface', 'show', 'amph_msgs/srv/Retrain')
+    out, short, nested, missing = ros2_all(
+        ['interface', 'show', 'amph_msgs/srv/Retrain'], ['interface', 'show', 'std_msgs/String'],
+        ['interface', 'show', 'amph_msgs/msg/HandStatus'],
+        ['interface', 'show', 'amph_msgs/msg/Nope'])
     assert out.returncode == 0, out.stderr
     with open(os.path.join(get_package_share_directory('amph_msgs'), 'srv',
                            'Retrain.srv')) as stream:
         assert out.stdout == stream.read().rstrip('\n') + '\n'
-    short = ros2('interface', 'show', 'std_msgs/String')
     assert 'string data' in short.stdout.splitlines()
-    nested = ros2('interface', 'show', 'amph_msgs/msg/HandStatus').stdout
-    assert 'std_msgs/Header header\n\tbuiltin_interfaces/Time stamp\n\t\tint32 sec\n' in nested
-    missing = ros2('interface', 'show', 'amph_msgs/msg/Nope')
+    assert 'std_msgs/Header header\n\tbuiltin_interfaces/Time stamp\n\t\tint32 sec\n' \
+        in nested.stdout
     assert missing.returncode == 1
     assert missing.stderr.strip() == "Could not find the interface 'amph_msgs/msg/Nope'"
 
@@ -306,9 +324,9 @@ def test_run_passes_args_and_exit_code(demo_prefix):
 
 
 def test_run_errors(demo_prefix):
-    no_pkg = ros2('run', 'no_such_pkg', 'x', env=demo_prefix)
+    no_pkg, no_exe, not_exec = ros2_all(['run', 'no_such_pkg', 'x'],
+                                        ['run', 'demo_pkg', 'missing'],
+                                        ['run', 'demo_pkg', 'not_executable'], env=demo_prefix)
     assert (no_pkg.returncode, no_pkg.stderr) == (1, "Package 'no_such_pkg' not found\n")
-    no_exe = ros2('run', 'demo_pkg', 'missing', env=demo_prefix)
     assert (no_exe.returncode, no_exe.stderr) == (1, 'No executable found\n')
-    not_exec = ros2('run', 'demo_pkg', 'not_executable', env=demo_prefix)
     assert (not_exec.returncode, not_exec.stderr) == (1, 'No executable found\n')

@@ -9,7 +9,7 @@ from amph_ros2cli.yaml_msg import message_to_yaml
 
 DEFAULT_TRUNCATE_LENGTH = 128
 EXPLICIT_TYPE_DISCOVERY_TIME = 1.0   # with TYPE given: only for choosing the QoS
-TYPE_DISCOVERY_TIME = 4.0     # no daemon: first contact can take a DDS announcement period
+TYPE_DISCOVERY_TIME = 5.0     # no daemon: first contact can take a DDS announcement period
 
 
 def add_arguments(parser):

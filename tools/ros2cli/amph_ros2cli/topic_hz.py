@@ -9,7 +9,7 @@ from amph_ros2cli.graph import wait_for_topic_type
 from amph_ros2cli.interfaces import get_message
 
 DEFAULT_WINDOW_SIZE = 10000
-TYPE_DISCOVERY_TIME = 4.0     # no daemon: first contact can take a DDS announcement period
+TYPE_DISCOVERY_TIME = 5.0     # no daemon: first contact can take a DDS announcement period
 
 
 def add_arguments(parser):
