@@ -111,7 +111,18 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
         print(f'  {arch}: +{k} {NEW_OBJECT}: ' + ' '.join(
             f'{o[:8]} {v["correct"]:.2f}' for o, v in steps[-1]['objects'].items()
             if o != '_all'), flush=True)
-    return {'base_train_s': base_s, 'adapt_s': adapt_times, 'steps': steps}
+    # For comparison: a FULL retrain on everything (what the trainer does on request).
+    t0 = time.perf_counter()
+    if arch == 'paper_mlp':
+        full = train_paper(x, y, recipe).model
+    else:
+        full = train_default(x, y, recipe, holdout=0).model
+    full_s = time.perf_counter() - t0
+    full_eval = per_object(full, xt, yt, objt)
+    print(f'  {arch}: full retrain on all: ' + ' '.join(
+        f'{o[:8]} {v["correct"]:.2f}' for o, v in full_eval.items() if o != '_all'), flush=True)
+    return {'base_train_s': base_s, 'adapt_s': adapt_times, 'steps': steps,
+            'full_retrain_at_end': {'objects': full_eval, 'train_s': full_s}}
 
 
 def goals(curve):
@@ -124,8 +135,14 @@ def goals(curve):
                              for s in steps)) * 100
              for o in start if o not in ('_all', NEW_OBJECT)}
     worst = min(final[o]['correct'] for o in final if o != '_all')
+    full = curve['full_retrain_at_end']['objects']
+    worst_full = min(full[o]['correct'] for o in full if o != '_all')
     return {
-        'all_seven_correct_at_end': {'value': worst, 'goal': '>= 0.98', 'met': worst >= 0.98},
+        'all_seven_correct_at_end': {'value': worst, 'goal': '>= 0.98', 'met': worst >= 0.98,
+                                     'note': 'worst object after fast adaptation to 120'},
+        'all_seven_correct_full_retrain': {'value': worst_full, 'goal': '>= 0.98',
+                                           'met': worst_full >= 0.98,
+                                           'note': 'worst object, FULL retrain on all 840'},
         'banana_correct_after_20': {'value': first[NEW_OBJECT]['correct'], 'goal': '>= 0.90',
                                     'met': first[NEW_OBJECT]['correct'] >= 0.90},
         'max_drop_other_objects_points': {'value': max(drops.values()), 'per_object': drops,
@@ -297,6 +314,9 @@ def print_table(result):
             print(f'{s["new_examples"]:5d}  ' + ' '.join(
                 f'{s["objects"][o]["p_desired"]:6.2f}/{s["objects"][o]["correct"]:<6.2f}'
                 for o in objs))
+        full = curve['full_retrain_at_end']['objects']
+        print(' full  ' + ' '.join(f'{full[o]["p_desired"]:6.2f}/{full[o]["correct"]:<6.2f}'
+                                   for o in objs))
     m = result['machine']
     print(f'\nspeed (machine: {m["processor"]}, {m["cpu_count"]} CPUs, load average '
           f'{m["load_average_at_start"][0]:.1f} at start)')

@@ -43,6 +43,7 @@ class AdaptRecipe:
     new_weight: float = 4.0
     anchor: float = 0.05
     max_replay: int = 2000
+    distill: float = 0.8
     seed: int = 0
 
 
@@ -289,9 +290,17 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     sample_w = sample_w / sample_w.sum()
     head = out.head
     anchor = [p.detach().clone() for p in head.parameters()]
+    with torch.no_grad():
+        soft = torch.softmax(head(feats), dim=1)
+        soft[:len(new_labels)] = nn.functional.one_hot(
+            torch.as_tensor(new_labels), len(GRASPS)).float()
     opt = torch.optim.Adam(head.parameters(), lr=recipe.lr)
     for _ in range(recipe.steps):
-        loss = (nn.functional.cross_entropy(head(feats), y, reduction='none') * sample_w).sum()
+        logp = torch.log_softmax(head(feats), dim=1)
+        per = -logp.gather(1, y[:, None])[:, 0]
+        if recipe.distill > 0:
+            per = (1 - recipe.distill) * per - recipe.distill * (soft * logp).sum(1)
+        loss = (per * sample_w).sum()
         loss = loss + recipe.anchor * sum(((p - a) ** 2).sum()
                                           for p, a in zip(head.parameters(), anchor))
         if not torch.isfinite(loss):
