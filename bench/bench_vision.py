@@ -160,6 +160,7 @@ def _child(task, arch, payload, queue):
     data = np.load(payload['npz'])
     x, y = data['x'], data['y']
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    cpu0 = time.process_time()
     out = {}
     if task == 'infer':
         clf = GraspClassifier(build_model(arch), arch)
@@ -185,7 +186,8 @@ def _child(task, arch, payload, queue):
         adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe())
         out = {'seconds': time.perf_counter() - t0, 'new_examples': n}
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    out.update(peak_rss_mb=peak / 1024, increase_mb=(peak - base) / 1024)
+    out.update(peak_rss_mb=peak / 1024, increase_mb=(peak - base) / 1024,
+               cpu_s=time.process_time() - cpu0, load_average=os.getloadavg()[0])
     queue.put(out)
 
 
