@@ -367,8 +367,8 @@
   <joint name="thumb_rotation" type="revolute">
     <parent link="palm"/>
     <child link="thumb_metacarpal"/>
-    <origin xyz="0.012 0.036 0.018" rpy="-0.348541 -0.457827 -1.12009"/>
-    <axis xyz="-0.442 0.306355 -0.843079"/>
+    <origin xyz="0.012 0.036 0.03" rpy="-0.744396 -0.685863 -0.751198"/>
+    <axis xyz="-0.633341 0.52432 -0.569181"/>
     <limit lower="0" upper="1.6" effort="1.0" velocity="10.0"/>
     <dynamics damping="0.002" friction="0"/>
   </joint>

@@ -16,9 +16,9 @@ limits:
   thumb_rotation: [0.0, 1.6]
 postures:
   open:        {targets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], speed: 12.0}
-  cylindrical: {targets: [4.5, 6.0, 6.0, 6.0, 6.0, 1.2], speed: 8.0}
-  spherical:   {targets: [4.5, 5.5, 5.5, 5.5, 5.5, 1.4], speed: 8.0}
+  cylindrical: {targets: [3.0, 7.0, 7.0, 7.0, 7.0, 0.8], speed: 8.0}
+  spherical:   {targets: [3.0, 5.5, 5.5, 5.5, 5.5, 0.8], speed: 8.0}
   hook:        {targets: [0.0, 5.0, 5.0, 5.0, 5.0, 0.0], speed: 8.0}
-  lateral:     {targets: [4.0, 6.5, 6.5, 6.5, 6.5, 0.0], speed: 8.0}
-  pinch:       {targets: [4.0, 4.5, 0.0, 0.0, 0.0, 1.5], speed: 6.0}
-  tripod:      {targets: [4.0, 4.5, 4.5, 0.0, 0.0, 1.5], speed: 6.0}
+  lateral:     {targets: [6.0, 7.0, 7.0, 7.0, 7.0, 0.0], speed: 8.0}
+  pinch:       {targets: [1.0, 5.0, 0.0, 0.0, 0.0, 1.5], speed: 6.0}
+  tripod:      {targets: [2.0, 5.5, 5.5, 0.0, 0.0, 1.5], speed: 6.0}

@@ -42,8 +42,8 @@ THUMB_ROTATION_LIMIT = 1.6    # rad, matches amph_control's posture limits
 # Thumb carpometacarpal joint on the palm and the metacarpal's direction at rotation 0
 # (beside the index, in the plane of the palm); the rotation joint turns it about -z
 # (opposition swings it in front of the palm).
-THUMB_CMC = (0.012, 0.036, 0.018)
-THUMB_DIRECTION = (0.15, 0.62, 1.0)
+THUMB_CMC = (0.012, 0.036, 0.030)
+THUMB_DIRECTION = (0.15, 1.0, 0.7)
 CAMERA_XYZ = (0.017, 0.0, 0.012)
 CAMERA_TILT = math.radians(50)   # optical axis tilted from +x towards the fingers
 

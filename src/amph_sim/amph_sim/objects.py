@@ -12,7 +12,7 @@ import hashlib
 import json
 import os
 
-CACHE_VERSION = 1
+CACHE_VERSION = 3              # bump when the meshes or the V-HACD parameters change
 
 
 @dataclass(frozen=True)
@@ -25,17 +25,30 @@ class ObjectSpec:
     colour: tuple              # rgba, plausible (the meshes are untextured)
     concave: bool              # needs a convex decomposition
     yaw: float = 0.0           # nominal rotation about world z on the stand (rad)
-    offset: tuple = (0.0, 0.0, 0.0)   # grasp point from the hand's grasp centre (palm frame)
+    offset: tuple = (0.0, 0.0, 0.0)   # power grasps: shift from the default place (palm frame)
+    place: tuple = None        # precision grasps / handles: palm-frame point for the anchor
+    anchor: tuple = None       # mesh-frame point put at `place` (default: bounding-box centre)
+    stand: float = None        # stand width (m); default 0.7 x the footprint, 1.2-5 cm
 
 
 OBJECTS = {spec.name: spec for spec in (
-    ObjectSpec('013_apple', 'spherical', 0.068, (0.78, 0.10, 0.08, 1.0), False),
-    ObjectSpec('025_mug', 'cylindrical', 0.118, (0.16, 0.55, 0.30, 1.0), True),
-    ObjectSpec('019_pitcher_base', 'hook', 0.178, (0.15, 0.35, 0.85, 1.0), True),
-    ObjectSpec('009_gelatin_box', 'lateral', 0.097, (0.90, 0.35, 0.62, 1.0), False),
-    ObjectSpec('031_spoon', 'tripod', 0.030, (0.72, 0.72, 0.76, 1.0), True),
-    ObjectSpec('062_dice', 'pinch', 0.0052, (0.96, 0.95, 0.90, 1.0), False),
-    ObjectSpec('011_banana', 'tripod', 0.066, (0.95, 0.82, 0.20, 1.0), True),
+    ObjectSpec('013_apple', 'spherical', 0.068, (0.78, 0.10, 0.08, 1.0), False,
+               offset=(0.0, 0.0, -0.02)),
+    ObjectSpec('025_mug', 'cylindrical', 0.118, (0.16, 0.55, 0.30, 1.0), True,
+               offset=(0.0, 0.01, 0.0)),
+    # Hook: the handle's bar (42 deg round the body, 8.3-10 cm out) turned to the palm just
+    # beyond the knuckles, the top of its 2.5 cm x 10 cm opening just above the index finger.
+    ObjectSpec('019_pitcher_base', 'hook', 0.178, (0.15, 0.35, 0.85, 1.0), True,
+               yaw=2.409, place=(0.024, -0.005, 0.108), anchor=(0.0546, 0.0979, 0.155),
+               stand=0.12),
+    ObjectSpec('009_gelatin_box', 'lateral', 0.097, (0.90, 0.35, 0.62, 1.0), False,
+               place=(0.065, 0.062, 0.1), stand=0.012),
+    ObjectSpec('031_spoon', 'tripod', 0.030, (0.72, 0.72, 0.76, 1.0), True,
+               yaw=0.35, place=(0.11, 0.03, 0.13), anchor=(-0.052, 0.002, 0.01), stand=0.012),
+    ObjectSpec('062_dice', 'pinch', 0.0052, (0.96, 0.95, 0.90, 1.0), False,
+               place=(0.088, 0.03, 0.111), stand=0.012),
+    ObjectSpec('011_banana', 'tripod', 0.066, (0.95, 0.82, 0.20, 1.0), True,
+               yaw=1.57, place=(0.095, 0.02, 0.11), stand=0.012),
 )}
 OBJECT_NAMES = tuple(OBJECTS)
 
@@ -103,6 +116,8 @@ def prepare(name, decompose=None, collision=True):
         shape = os.path.join(folder, 'hull.obj')
         if spec.concave:
             shape = os.path.join(folder, 'vhacd.obj')
+            if not os.path.exists(shape) and name in HAND_MADE_PARTS:
+                _atomic_write(shape, HAND_MADE_PARTS[name](trimesh.load_mesh(source)))
             if not os.path.exists(shape):
                 if decompose is None:
                     raise RuntimeError(f'{name}: convex decomposition needed but no '
@@ -110,8 +125,84 @@ def prepare(name, decompose=None, collision=True):
                 tmp = shape + f'.{os.getpid()}.tmp.obj'
                 decompose(visual, tmp)
                 os.replace(tmp, shape)
-        paths['urdf'] = _write_urdf(folder, spec, meta, shape)
+        paths['urdf'] = _write_urdf(folder, spec, meta, _split_parts(shape))
     return paths
+
+
+def _pitcher_parts(mesh):
+    """Return an OBJ of the pitcher as convex parts: body, handle bar, its two junctions.
+
+    V-HACD closes the handle's 2.5 cm opening, which a hook grasp needs open; the handle
+    (from the mesh: 36-48 deg round the body axis at (-0.013, 0.037), bar 8.3-10 cm out,
+    opening from z = 0.10 to 0.205 m) is split by hand instead.
+    """
+    import numpy as np
+    import trimesh
+    v = mesh.vertices
+    rel = v[:, :2] - np.array([-0.013, 0.037])
+    radius = np.linalg.norm(rel, axis=1)
+    angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    sector = (angle > 25) & (angle < 60)
+    z = v[:, 2]
+    parts = [
+        ~(sector & (radius > 0.066)),                              # body (and spout)
+        sector & (radius > 0.079) & (z > 0.095) & (z < 0.215),    # bar
+        sector & (radius > 0.062) & (z > 0.07) & (z < 0.104),     # lower junction
+        sector & (radius > 0.062) & (z > 0.202) & (z < 0.235),    # upper junction
+    ]
+    lines = []
+    offset = 0
+    for k, mask in enumerate(parts):
+        hull = trimesh.Trimesh(v[mask]).convex_hull
+        lines.append(f'o part{k}')
+        lines += [f'v {a:.6f} {b:.6f} {c:.6f}' for a, b, c in hull.vertices]
+        lines += [f'f {a + offset + 1} {b + offset + 1} {c + offset + 1}'
+                  for a, b, c in hull.faces]
+        offset += len(hull.vertices)
+    return '\n'.join(lines) + '\n'
+
+
+HAND_MADE_PARTS = {'019_pitcher_base': _pitcher_parts}
+
+
+def _split_parts(path):
+    """Split a multi-object OBJ (V-HACD output) into one file per convex part.
+
+    pybullet turns one <collision> mesh into a single convex hull, so every part gets its
+    own file (and its own <collision> element). Returns the part file names.
+    """
+    folder = os.path.dirname(path)
+    stem = os.path.splitext(os.path.basename(path))[0]
+    index = os.path.join(folder, stem + '.parts')
+    if os.path.exists(index):
+        with open(index, encoding='utf-8') as stream:
+            return stream.read().split()
+    parts, vertices, current = [], [], None
+    with open(path, encoding='utf-8') as stream:
+        for line in stream:
+            if line.startswith('o ') or current is None and line.startswith(('v ', 'f ')):
+                current = dict(v=[], f=[])
+                parts.append(current)
+                if line.startswith('o '):
+                    continue
+            if line.startswith('v '):
+                vertices.append(line)
+                current['v'].append(len(vertices))
+            elif line.startswith('f '):
+                current['f'].append([int(t.split('/')[0]) for t in line.split()[1:]])
+    names = []
+    for k, part in enumerate(parts):
+        if not part['f']:
+            continue
+        used = sorted({i for face in part['f'] for i in face})
+        local = {g: n + 1 for n, g in enumerate(used)}
+        text = ''.join(vertices[g - 1] for g in used) + ''.join(
+            'f ' + ' '.join(str(local[i]) for i in face) + '\n' for face in part['f'])
+        name = f'{stem}_{k}.obj'
+        _atomic_write(os.path.join(folder, name), text)
+        names.append(name)
+    _atomic_write(index, '\n'.join(names))
+    return names
 
 
 def _atomic_write(path, text):
@@ -131,9 +222,9 @@ def _write_urdf(folder, spec, meta, collision_mesh):
     i = meta['inertia']
     rgba = ' '.join(f'{c:.3g}' for c in spec.colour)
     collision = ''
-    if collision_mesh:
-        collision = (f'    <collision><origin xyz="0 0 0"/><geometry><mesh filename='
-                     f'"{os.path.basename(collision_mesh)}"/></geometry></collision>\n')
+    for mesh in collision_mesh or ():
+        collision += (f'    <collision><origin xyz="0 0 0"/><geometry><mesh filename='
+                      f'"{mesh}"/></geometry></collision>\n')
     text = (f'<?xml version="1.0"?>\n<robot name="{spec.name}">\n  <link name="base">\n'
             f'    <contact><lateral_friction value="0.9"/>'
             f'<rolling_friction value="0.0001"/><spinning_friction value="0.001"/>'

@@ -48,7 +48,7 @@ class TendonParams:
 
     moment_arms: tuple = (0.010, 0.008, 0.006)          # m, proximal joint first
     spool_radius: float = 0.006                         # m
-    stiffness: float = 600.0                            # N/m
+    stiffness: float = 1000.0                           # N/m
     damping: float = 0.5                                # N s/m, only while taut
     slack: float = 0.0                                  # m of cord to take up first
 

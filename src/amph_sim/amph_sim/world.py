@@ -89,8 +89,8 @@ def vhacd(obj_in, obj_out):
     """Convex decomposition of a mesh with pybullet's V-HACD (quiet)."""
     log = obj_out + '.log'
     with _quiet_stdout():
-        pb.vhacd(obj_in, obj_out, log, resolution=100000, concavity=0.0015,
-                 maxNumVerticesPerCH=48, minVolumePerCH=0.00005)
+        pb.vhacd(obj_in, obj_out, log, resolution=50000, concavity=0.002,
+                 maxNumVerticesPerCH=32)
     with contextlib.suppress(OSError):
         os.remove(log)
 
@@ -248,7 +248,7 @@ class World:
         self.object_name = spec.name
         self._object_meta = paths['meta']
         footprint = min(paths['meta']['extents'][:2])
-        self._make_stand(min(0.05, max(STAND_SIZE, 0.7 * footprint)))
+        self._make_stand(spec.stand or min(0.05, max(STAND_SIZE, 0.7 * footprint)))
         return spec
 
     def place_object(self, name, randomize=False, seed=0):
@@ -262,11 +262,15 @@ class World:
         jitter = (0.0, 0.0, 0.0)
         yaw = spec.yaw
         if randomize:
-            jitter = (rng.uniform(-0.006, 0.006), 0.0, rng.uniform(-0.01, 0.01))
-            yaw += rng.uniform(-0.26, 0.26)
-        target = [g + o + j for g, o, j in zip(GRASP_CENTRE, spec.offset, jitter)]
-        target[0] += GRASP_GAP + self.object_half_depth(yaw)
-        self.pose_object_at(self.palm_to_world(target), yaw)
+            jitter = (rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004),
+                      rng.uniform(-0.006, 0.006))
+            yaw += rng.uniform(-0.2, 0.2)
+        if spec.place is not None:
+            target = [p + j for p, j in zip(spec.place, jitter)]
+        else:
+            target = [g + o + j for g, o, j in zip(GRASP_CENTRE, spec.offset, jitter)]
+            target[0] += GRASP_GAP + self.object_half_depth(yaw)
+        self.pose_object_at(self.palm_to_world(target), yaw, anchor=spec.anchor)
         return spec
 
     def _make_stand(self, width):
@@ -291,12 +295,15 @@ class World:
         xs = [math.cos(yaw) * x - math.sin(yaw) * y for x, y in corners]
         return (max(xs) - min(xs)) / 2
 
-    def pose_object_at(self, point, yaw, roll=0.0, pitch=0.0, stand=True):
-        """Put the object's bounding-box centre at a world point (upright + yaw) on its stand."""
+    def pose_object_at(self, point, yaw, roll=0.0, pitch=0.0, stand=True, anchor=None):
+        """Put the object's anchor (default its bounding-box centre) at a world point.
+
+        The object is upright turned by `yaw` (tilted by roll, pitch) on its stand.
+        """
         c = self.client
         meta = self._object_meta
         lo, hi = np.array(meta['bounds'][0]), np.array(meta['bounds'][1])
-        centre = (lo + hi) / 2
+        centre = (lo + hi) / 2 if anchor is None else np.array(anchor)
         orn = pb.getQuaternionFromEuler((roll, pitch, yaw))
         rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         com = np.array(meta['com'])
@@ -319,6 +326,20 @@ class World:
         if self.object is None:
             return None
         return pb.getBasePositionAndOrientation(self.object, physicsClientId=self.client)[0]
+
+    def fix_object(self, max_force):
+        """Hold the object where it is with a fixed constraint of limited force; return it."""
+        c = self.client
+        pos, orn = pb.getBasePositionAndOrientation(self.object, physicsClientId=c)
+        fixture = pb.createConstraint(self.object, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0),
+                                      (0, 0, 0), pos, childFrameOrientation=orn,
+                                      physicsClientId=c)
+        pb.changeConstraint(fixture, maxForce=max_force, physicsClientId=c)
+        return fixture
+
+    def release_fixture(self, fixture):
+        """Remove a constraint made by fix_object."""
+        pb.removeConstraint(fixture, physicsClientId=self.client)
 
     def drop_stand(self):
         """Move the stand away (the object is then only held by the hand)."""

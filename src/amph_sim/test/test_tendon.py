@@ -29,22 +29,22 @@ def test_taut_cord_tension_and_torques():
     tendon = Tendon(TendonParams(damping=0.0))
     q = [0.0, 0.0, 0.0]
     tension = tendon.tension(2.0, 0.0, q, q)             # 12 mm wound, nothing taken up
-    assert tension == pytest.approx(600.0 * 0.012)
+    assert tension == pytest.approx(1000.0 * 0.012)      # 1000 N/m cord
     torques = tendon.joint_torques(tension, q, q)
-    assert torques[0] == pytest.approx(0.010 * 7.2 - K_SPRING * 0.15)
-    assert torques[2] == pytest.approx(0.006 * 7.2 - K_SPRING * 0.15)
+    assert torques[0] == pytest.approx(0.010 * 12.0 - K_SPRING * 0.15)
+    assert torques[2] == pytest.approx(0.006 * 12.0 - K_SPRING * 0.15)
 
 
 def test_static_equilibrium_against_the_springs():
     tendon = Tendon()
     # By hand, motor at 3 rad: free excursion 0.006*3 + 0.15*(0.010+0.008+0.006) = 21.6 mm;
-    # T = 600*0.0216 / (1 + 600*(1e-4+6.4e-5+3.6e-5)/k_s); q_j = -0.15 + r_j T / k_s.
-    tension = 600 * 0.0216 / (1 + 600 * 2.0e-4 / K_SPRING)
+    # T = 1000*0.0216 / (1 + 1000*(1e-4+6.4e-5+3.6e-5)/k_s); q_j = -0.15 + r_j T / k_s.
+    tension = 1000 * 0.0216 / (1 + 1000 * 2.0e-4 / K_SPRING)
     solved, angles = tendon.static_equilibrium(3.0)
     assert solved == pytest.approx(tension, rel=1e-9)
     assert angles == pytest.approx([-0.15 + r * tension / K_SPRING
                                     for r in (0.010, 0.008, 0.006)])
-    assert tension == pytest.approx(2.6066, abs=1e-3)
+    assert tension == pytest.approx(2.8346, abs=1e-3)
     # And the dynamics settle there: integrate three independent unit-inertia joints.
     q, v = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     dt, inertia = 1e-4, 2e-6

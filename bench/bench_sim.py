@@ -1,0 +1,150 @@
+"""Benchmark of the simulation: real-time factor, palm-camera fps, grasp success per pair.
+
+    python bench/bench_sim.py [--trials 20] [--quick]
+
+Prints a table and writes out/bench/bench_sim.json; PNGs of the hand holding each object go
+to out/sim/grasp_<object>.png and a montage to out/sim/grasps.png. Baseline in the same
+run: the same scene stepped by bare pybullet, without the tendon/motor model.
+"""
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+TOP = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(TOP, 'src', 'amph_sim'))
+
+
+def real_time_factor(seconds=10.0):
+    """Return (RTF with tendons, RTF of bare pybullet) for the hand closing on the mug."""
+    import pybullet as pb
+
+    from amph_control.postures import load_postures, MOTOR_NAMES
+    from amph_sim.world import World
+    world = World()
+    try:
+        world.place_object('025_mug')
+        world.step(10)
+        world.set_setpoints(dict(zip(MOTOR_NAMES, load_postures()['cylindrical'].targets)))
+        steps = int(seconds / world.timestep)
+        start = time.perf_counter()
+        world.step(steps)
+        tendon = seconds / (time.perf_counter() - start)
+        start = time.perf_counter()
+        for _ in range(steps):
+            pb.stepSimulation(physicsClientId=world.client)
+        bare = seconds / (time.perf_counter() - start)
+    finally:
+        world.close()
+    return tendon, bare
+
+
+def camera_fps(sizes=((80, 60), (320, 240)), frames=60):
+    """Return {"WxH": frames per second} of the palm camera with the apple in view."""
+    from amph_sim.world import World
+    world = World()
+    out = {}
+    try:
+        world.place_object('013_apple')
+        for width, height in sizes:
+            world.render(width, height)
+            start = time.perf_counter()
+            for _ in range(frames):
+                world.render(width, height)
+            out[f'{width}x{height}'] = frames / (time.perf_counter() - start)
+    finally:
+        world.close()
+    return out
+
+
+def grasp_success(trials, out_dir):
+    """Run `trials` trials of each paper pair; return rows and write the snapshots."""
+    from amph_control.postures import load_postures
+    from amph_sim.objects import OBJECTS
+    from amph_sim.snapshot import save_snapshot
+    from amph_sim.trial import run_trial
+    from amph_sim.world import World
+    table = load_postures()
+    world = World()
+    rows = []
+    try:
+        for name, spec in OBJECTS.items():
+            posture = table[spec.grasp]
+            start = time.perf_counter()
+            path = os.path.join(out_dir, f'grasp_{name}.png')
+            results = [run_trial(world, name, posture.targets, posture.speed, seed,
+                                 snapshot=(lambda w, p=path: save_snapshot(w, p))
+                                 if seed == 0 else None)
+                       for seed in range(trials)]
+            held = sum(r['held'] for r in results)
+            rows.append(dict(object=name, grasp=spec.grasp, trials=trials, held=held,
+                             success=held / trials,
+                             median_moved_cm=round(100 * sorted(
+                                 r['moved_m'] for r in results)[trials // 2], 2),
+                             seconds=round(time.perf_counter() - start, 1), snapshot=path))
+            print(f'  {name:18s} {spec.grasp:12s} held {held:2d}/{trials}', flush=True)
+    finally:
+        world.close()
+    return rows
+
+
+def montage(paths, out_path, columns=4, scale=0.5):
+    """Tile the snapshots (scaled) into one small PNG."""
+    import cv2
+    import numpy as np
+    images = [cv2.imread(p) for p in paths if os.path.exists(p)]
+    images = [cv2.resize(i, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+              for i in images]
+    if not images:
+        return None
+    blank = np.full_like(images[0], 255)
+    while len(images) % columns:
+        images.append(blank)
+    rows = [np.hstack(images[i:i + columns]) for i in range(0, len(images), columns)]
+    cv2.imwrite(out_path, np.vstack(rows))
+    return out_path
+
+
+def main():
+    """Run the benchmark and write the JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--trials', type=int, default=20)
+    parser.add_argument('--quick', action='store_true', help='2 trials per pair')
+    args = parser.parse_args()
+    trials = 2 if args.quick else args.trials
+    out_dir = os.path.join(TOP, 'out', 'sim')
+    os.makedirs(out_dir, exist_ok=True)
+    os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
+    machine = dict(processor=platform.processor() or platform.machine(),
+                   cpu_count=os.cpu_count(), python=platform.python_version())
+    print(f'machine: {machine}')
+    tendon, bare = real_time_factor()
+    print(f'real-time factor (240 Hz, hand + tendons + mug, headless, 1 core): {tendon:.1f}x'
+          f'   [bare pybullet, same scene: {bare:.1f}x]   goal >= 20x')
+    fps = camera_fps()
+    for size, value in fps.items():
+        print(f'palm camera {size}: {value:.0f} fps (TinyRenderer, CPU)')
+    print(f'grasp success ({trials} trials per pair, goal >= 90 %):')
+    rows = grasp_success(trials, out_dir)
+    picture = montage([r['snapshot'] for r in rows], os.path.join(out_dir, 'grasps.png'))
+    print('\n| object | grasp | held | success |\n| --- | --- | --- | --- |')
+    for r in rows:
+        print(f'| {r["object"]} | {r["grasp"]} | {r["held"]}/{r["trials"]} | '
+              f'{100 * r["success"]:.0f} % |')
+    result = dict(machine=machine, real_time_factor=round(tendon, 2),
+                  baseline_bare_pybullet_rtf=round(bare, 2), rtf_goal=20,
+                  camera_fps={k: round(v, 1) for k, v in fps.items()},
+                  grasp_trials_per_pair=trials, grasp_success=rows, success_goal=0.9,
+                  montage=picture)
+    path = os.path.join(TOP, 'out', 'bench', 'bench_sim.json')
+    with open(path, 'w', encoding='utf-8') as f:
+        json.dump(result, f, indent=1)
+    print(f'wrote {path}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,84 @@
+"""`grasp_trial`: execute a grasp on a YCB object in simulation; report held or dropped.
+
+    ros2 run amph_sim grasp_trial --object 025_mug --grasp cylindrical --trials 20 --json
+
+Each trial places the object at a randomised pose within reach (seeded by --seed + trial
+number), executes the grasp's posture from amph_control's table, lifts and shakes.
+"""
+
+import argparse
+import json
+import sys
+import time
+
+from amph_common import GRASPS
+
+from amph_sim.objects import OBJECT_NAMES
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog='grasp_trial', description=__doc__.split('\n')[0])
+    parser.add_argument('--object', required=True, help='YCB name, e.g. 025_mug')
+    parser.add_argument('--grasp', required=True, help='one of ' + ', '.join(GRASPS))
+    parser.add_argument('--trials', type=int, default=1, help='number of trials')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the first trial')
+    parser.add_argument('--postures', default=None, help='posture table YAML (default: '
+                        "amph_control's config/postures.yaml)")
+    parser.add_argument('--snapshot', default=None,
+                        help='write a PNG of the hand holding the object (first trial)')
+    parser.add_argument('--json', action='store_true', help='print JSON')
+    return parser
+
+
+def main(argv=None):
+    """Entry point: 0 when run (whatever the outcome), 2 with one line on bad input."""
+    args = _parser().parse_args(argv)
+    grasp = args.grasp.strip().lower()
+    error = None
+    if args.object not in OBJECT_NAMES:
+        error = f'unknown object {args.object!r}; valid: {", ".join(OBJECT_NAMES)}'
+    elif grasp not in GRASPS:
+        error = f'unknown grasp {args.grasp!r}; valid: {", ".join(GRASPS)}'
+    elif not 1 <= args.trials <= 10000:
+        error = f'--trials must be 1..10000, got {args.trials}'
+    if error is None:
+        from amph_control.postures import load_postures, PostureError
+        try:
+            posture = load_postures(args.postures)[grasp]
+        except PostureError as exc:
+            error = str(exc)
+    if error:
+        print(f'grasp_trial: {error}', file=sys.stderr)
+        return 2
+    from amph_sim.trial import run_trial
+    from amph_sim.world import World
+    world = World()
+    snap = None
+    if args.snapshot:
+        from amph_sim.snapshot import save_snapshot
+        snap = (lambda w: save_snapshot(w, args.snapshot))
+    start = time.monotonic()
+    results = []
+    try:
+        for k in range(args.trials):
+            results.append(run_trial(world, args.object, posture.targets, posture.speed,
+                                     args.seed + k, snapshot=snap if k == 0 else None))
+            if not args.json:
+                r = results[-1]
+                print(f'trial {k + 1}: {"held" if r["held"] else "dropped"} '
+                      f'(moved {100 * r["moved_m"]:.1f} cm)')
+    finally:
+        world.close()
+    held = sum(r['held'] for r in results)
+    summary = dict(object=args.object, grasp=grasp, trials=len(results), held=held,
+                   success_rate=round(held / len(results), 3),
+                   seconds=round(time.monotonic() - start, 2), results=results)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f'{args.object} / {grasp}: held {held} of {len(results)}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""grasp_trial: JSON report, a held grasp, an empty grasp dropped, bad input."""
+
+import json
+
+from amph_sim import grasp_trial_cli
+
+
+def run(capsys, *argv):
+    code = grasp_trial_cli.main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_mug_cylindrical_is_held_and_reported(capsys, tmp_path):
+    snap = tmp_path / 'snap.png'
+    code, out, _ = run(capsys, '--object', '025_mug', '--grasp', 'cylindrical', '--trials',
+                       '2', '--snapshot', str(snap), '--json')
+    assert code == 0
+    report = json.loads(out)
+    assert report['trials'] == 2 and len(report['results']) == 2
+    assert report['held'] >= 1
+    assert snap.stat().st_size > 1000
+
+
+def test_open_hand_drops_the_object(capsys, tmp_path):
+    # A posture table whose "cylindrical" is the open hand cannot hold anything.
+    table = tmp_path / 'open.yaml'
+    from amph_control.postures import default_path
+    text = open(default_path()).read()
+    lines = [('  cylindrical: {targets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], speed: 8.0}'
+              if line.strip().startswith('cylindrical:') else line)
+             for line in text.splitlines()]
+    table.write_text('\n'.join(lines) + '\n')
+    code, out, _ = run(capsys, '--object', '025_mug', '--grasp', 'cylindrical',
+                       '--postures', str(table), '--json')
+    assert code == 0
+    report = json.loads(out)
+    assert report['held'] == 0 and report['results'][0]['moved_m'] > 0.05
+
+
+def test_bad_input_exits_2_with_one_line(capsys):
+    for argv in (('--object', 'teapot', '--grasp', 'pinch'),
+                 ('--object', '062_dice', '--grasp', 'fist'),
+                 ('--object', '062_dice', '--grasp', 'pinch', '--trials', '0')):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and len(err.strip().splitlines()) == 1
