@@ -85,7 +85,7 @@ def ros_latencies(trials):
     factory = make_pin_factory('mock')
     controller = HandControllerNode(context=context)
     driver = MotorDriverNode(pin_factory=factory, context=context)
-    hand = MockHand(driver.core, factory)
+    hand = MockHand(driver.core, factory).couple()   # motors turn in the driver's steps
 
     events = {'setpoint_pub': [], 'stop_done': [], 'probe_setpoints': [], 'echo': []}
     lock = threading.Lock()
@@ -123,11 +123,9 @@ def ros_latencies(trials):
         with lock:
             events['echo'].append((time.perf_counter(), float(msg.data)))
     echo.create_subscription(String, '/bench/ping', on_ping, QoSProfile(depth=10))
-    physics = Node('bench_physics', context=context)
-    physics.create_timer(0.005, lambda: hand.advance(0.005))
 
     executors, threads = [], []
-    for node in (controller, driver, probe, echo, physics):
+    for node in (controller, driver, probe, echo):
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         thread = threading.Thread(target=executor.spin, daemon=True)
@@ -234,7 +232,7 @@ def ros_latencies(trials):
             executor.shutdown()
         for thread in threads:
             thread.join(timeout=5)
-        for node in (controller, driver, probe, echo, physics):
+        for node in (controller, driver, probe, echo):
             node.destroy_node()
         rclpy.shutdown(context=context)
     return results

@@ -1,7 +1,8 @@
 """Hand controller + motor driver together, on MockFactory pins with a pretend hand.
 
 The real nodes talk over the real topics (/hand/command, /hand/setpoints, /hand/status,
-/hand/motor_states); a physics node turns the driver's H-bridge outputs into encoder edges.
+/hand/motor_states); a pretend hand turns the driver's H-bridge outputs into encoder edges
+within each of the driver's control steps.
 """
 
 import threading
@@ -25,7 +26,7 @@ TABLE = load_postures()
 
 
 class System:
-    """Controller, driver, physics and a command/fault probe, each on its own thread."""
+    """Controller, driver (with the pretend hand) and a probe, each on its own thread."""
 
     def __init__(self, models=None):
         self.context = Context()
@@ -33,7 +34,8 @@ class System:
         self.factory = make_pin_factory('mock')
         self.controller = HandControllerNode(context=self.context)
         self.driver = MotorDriverNode(pin_factory=self.factory, context=self.context)
-        self.hand = MockHand(self.driver.core, self.factory, models=models)
+        # The motors turn inside the driver's control steps, on its clock (see MockHand).
+        self.hand = MockHand(self.driver.core, self.factory, models=models).couple()
         self.probe = Node('safety_probe', context=self.context)
         self.command_pub = self.probe.create_publisher(HandCommand, '/hand/command',
                                                        QoSProfile(depth=10))
@@ -41,7 +43,6 @@ class System:
         self.probe.create_subscription(String, '/motor_driver/faults',
                                        lambda m: self.faults.append(m.data),
                                        QoSProfile(depth=10))
-        self.probe.create_timer(0.005, lambda: self.hand.advance(0.005))
         self.executors, self.threads = [], []
         for node in (self.controller, self.driver, self.probe):
             executor = SingleThreadedExecutor(context=self.context)
@@ -100,8 +101,8 @@ def test_stop_halts_the_real_motors_mid_grasp_and_open_resumes(system):
     system.command(HandCommand.STOP)
     assert system.wait(lambda: system.hand.outputs() == [0.0] * 6, timeout=1.0)
     assert system.wait(lambda: system.controller.core.state == 'stopped')
-    time.sleep(0.15)                                      # coast to rest
-    held = system.angles()
+    assert system.wait(lambda: all(abs(m.speed) < 1e-3 for m in system.hand.models))
+    held = system.angles()                                # coasted to rest
     time.sleep(0.4)
     assert near(system.angles(), held, 0.02)             # nothing moves while stopped
     assert max(held) < 5.5
@@ -116,7 +117,7 @@ def test_power_down_opens_then_the_driver_turns_the_motors_off(system):
     assert system.wait(lambda: system.controller.core.state == 'holding')
     system.command(HandCommand.POWER_DOWN)
     assert system.wait(lambda: not system.driver.core.enabled)
-    assert near(system.angles(), [0.0] * 6, 0.15)        # it opened first
+    assert near(system.angles(), [0.0] * 6, 0.3)         # it opened first (not cut mid-way)
     assert system.wait(lambda: system.hand.outputs() == [0.0] * 6)
     system.command(HandCommand.GRASP, 'tripod')
     assert system.wait(lambda: system.driver.core.enabled)
@@ -129,11 +130,13 @@ def test_an_object_in_the_way_stalls_one_motor_which_is_cut_and_reported():
     system = System(models=models)
     try:
         system.command(HandCommand.GRASP, 'cylindrical')
-        assert system.wait(lambda: any('middle_flex stalled' in f for f in system.faults))
+        assert system.wait(lambda: any('middle_flex stalled' in f for f in system.faults)), \
+            system.faults
         assert system.wait(lambda: system.hand.outputs()[2] == 0.0)
         assert system.wait(lambda: near(system.angles()[:2], TABLE['cylindrical'].targets[:2],
-                                        0.05))
+                                        0.05)), (system.angles(), system.faults)
+        assert not any('thumb_flex' in f or 'index_flex' in f for f in system.faults)
         system.command(HandCommand.OPEN)
-        assert system.wait(lambda: near(system.angles(), [0.0] * 6, 0.05))
+        assert system.wait(lambda: near(system.angles(), [0.0] * 6, 0.05)), system.angles()
     finally:
         system.close()

@@ -112,7 +112,7 @@ class HandController:
         self.measured_time = None
         self.waiting_until = None      # CLOSE pending a confident prediction (fallback wait)
         self.waiting_source = ''
-        self._commanded = False        # no command yet: adopt the first measurement
+        self.started = False           # no command or measurement yet
         self._last_step = float(now)
         self.version = 0               # incremented whenever the status changes
 
@@ -169,9 +169,9 @@ class HandController:
             return 'motor states ignored: a position is not finite'
         self.measured = tuple(float(p) for p in positions)
         self.measured_time = float(now)
-        if not self._commanded and self.state == OPEN:
+        if not self.started and self.state == OPEN:
             # Start from where the hand really is and open from there at the open speed.
-            self._commanded = True
+            self.started = True
             self.setpoints = list(self.table.clamp(self.measured))
             if not self._arrived():
                 self._set(state=OPENING, message='opening from the start-up position')
@@ -188,7 +188,7 @@ class HandController:
             action = ACTIONS[action]
         action = str(action).strip().lower()
         source = str(source or 'unknown')
-        self._commanded = True
+        self.started = True
         if action == 'stop':
             return self._stop(source, now)
         if action == 'power_down':

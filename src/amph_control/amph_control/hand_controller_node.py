@@ -57,6 +57,9 @@ class HandControllerNode(Node):
                  'opening/powering down ends when every motor is measured this close to open')
         describe('settle_timeout_s', 2.0,
                  '... or this long after the setpoints got there (a stuck finger)')
+        describe('startup_wait_s', 1.0,
+                 'at start, publish setpoints only once motor states or a command arrived, '
+                 'or after this long (so a closed hand opens from where it is, ramped)')
         p = self.get_parameter
         try:
             table = load_postures(p('postures_file').value or None)
@@ -76,6 +79,8 @@ class HandControllerNode(Node):
         except (PostureError, ValueError) as exc:
             raise ConfigError(f'hand_controller: {exc}') from None
         self._status_version = -1
+        self._start = self._now()
+        self._startup_wait_s = float(p('startup_wait_s').value)
         # Commands first: the executor serves entities in creation order.
         self.create_subscription(HandCommand, '/hand/command', self._on_command,
                                  QoSProfile(depth=10))
@@ -143,12 +148,14 @@ class HandControllerNode(Node):
 
     def _publish(self):
         now = self.get_clock().now()
-        setpoints = self.core.step(now.nanoseconds * 1e-9)
+        seconds = now.nanoseconds * 1e-9
+        setpoints = self.core.step(seconds)
         msg = JointState()
         msg.header.stamp = now.to_msg()
-        msg.name = list(MOTOR_NAMES)
-        msg.position = [float(v) for v in setpoints]
-        self.setpoint_pub.publish(msg)
+        if self.core.started or seconds - self._start >= self._startup_wait_s:
+            msg.name = list(MOTOR_NAMES)
+            msg.position = [float(v) for v in setpoints]
+            self.setpoint_pub.publish(msg)
         if self.core.version != self._status_version:
             self._status_version = self.core.version
             status = self.core.status()

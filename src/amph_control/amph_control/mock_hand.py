@@ -67,6 +67,24 @@ class MockHand:
         self.edges = [0] * len(self.channels)
         self.edges_driven = 0
 
+    def couple(self, max_dt=0.02):
+        """Advance the motors inside every driver.step(now), by that step's own dt.
+
+        The motors then turn on exactly the clock of the driver's PID and stall timing, in
+        its thread, with the duty the driver last set (as on a real H-bridge). A step after
+        a longer pause (a busy test machine) advances the motors by at most max_dt.
+        """
+        driver = self.driver
+        real_step = driver.step
+
+        def step(now):
+            dt = float(now) - driver._last_step
+            if dt > 0:
+                self.advance(min(dt, max_dt))
+            return real_step(now)
+        driver.step = step
+        return self
+
     def outputs(self):
         """Signed bridge outputs of every channel, as the pins show them."""
         return [bridge_output(self.factory, c.pins) for c in self.channels]

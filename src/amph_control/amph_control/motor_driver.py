@@ -13,8 +13,9 @@ Safety, all in this module so it is tested without ROS:
   until release() (any new command).
 - set_enabled(False): motors off (and EN low where wired) until enabled again.
 - stall protection: |duty| >= stall_duty with less than stall_motion_rad of encoder motion
-  for stall_time_s cuts that motor and reports it; the cut clears when the setpoint asks
-  the motor to move the other way, or on clear_faults() (a new command).
+  for stall_time_s (over at least ten control steps) cuts that motor and reports it; the
+  cut clears when the setpoint asks the motor to move the other way, or on clear_faults()
+  (a new command).
 - targets outside the posture limits are clamped; NaN/inf setpoint messages are refused whole.
 - lost setpoints (none for setpoint_timeout_s) hold the position the motor is at.
 - until the first setpoint arrives the motors stay off.
@@ -171,7 +172,7 @@ class MotorChannel:
         self.velocity = 0.0
         self.stalled = False
         self.stall_sign = 0.0
-        self._stall_since = None
+        self._stall_elapsed = None
         self._stall_ref = 0.0
         self._last_angle = self.angle()
         self.hold_logged = False
@@ -202,7 +203,7 @@ class MotorChannel:
         """Zero duty and forget the PID history."""
         self.drive(0.0)
         self.pid.reset()
-        self._stall_since = None
+        self._stall_elapsed = None
 
     def close(self):
         """Release the pins."""
@@ -286,7 +287,7 @@ class MotorDriver:
         with self._lock:
             for channel in self.channels:
                 channel.stalled = False
-                channel._stall_since = None
+                channel._stall_elapsed = None
 
     def _hold_here(self):
         for channel in self.channels:
@@ -362,21 +363,25 @@ class MotorDriver:
                         continue
                 duty = channel.pid.update(channel.setpoint, angle, dt)
                 channel.drive(duty)
-                fault = self._check_stall(channel, angle, now)
+                fault = self._check_stall(channel, angle, dt)
                 if fault:
                     faults.append(fault)
         return faults
 
-    def _check_stall(self, channel, angle, now):
+    def _check_stall(self, channel, angle, dt):
+        # Time at high duty without motion, counted in control steps of at most a tenth of
+        # stall_time_s: a control loop that was itself held up (a busy machine) is no
+        # evidence that the motor did not turn.
         if abs(channel.duty) < self.stall_duty:
-            channel._stall_since = None
+            channel._stall_elapsed = None
             return None
-        if (channel._stall_since is None
+        if (channel._stall_elapsed is None
                 or abs(angle - channel._stall_ref) >= self.stall_motion_rad):
-            channel._stall_since = now
+            channel._stall_elapsed = 0.0
             channel._stall_ref = angle
             return None
-        if now - channel._stall_since < self.stall_time_s:
+        channel._stall_elapsed += min(dt, 0.1 * self.stall_time_s)
+        if channel._stall_elapsed < self.stall_time_s:
             return None
         channel.stall_sign = 1.0 if channel.duty > 0 else -1.0
         duty = channel.duty

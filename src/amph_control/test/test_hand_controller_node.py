@@ -74,7 +74,8 @@ class Probe(Node):
 @pytest.fixture
 def graph():
     harness = Harness()
-    controller = harness.add(HandControllerNode(context=harness.context))
+    controller = harness.add(HandControllerNode(
+        context=harness.context, parameter_overrides=[Parameter('startup_wait_s', value=0.0)]))
     probe = harness.add(Probe(harness.context))
     assert harness.wait_for(lambda: probe.command_pub.get_subscription_count() >= 1
                             and probe.status() is not None
@@ -168,6 +169,27 @@ def test_bad_commands_are_refused_and_the_node_carries_on(graph):
     probe.command(HandCommand.GRASP, 'pinch', 'nlu')
     assert harness.wait_for(lambda: probe.status().active_grasp == 'pinch')
     assert controller.core.predictions == [] and controller.core.measured is None
+
+
+def test_no_setpoints_at_start_until_the_motors_report_then_open_from_there():
+    harness = Harness()
+    try:
+        harness.add(HandControllerNode(
+            context=harness.context,
+            parameter_overrides=[Parameter('startup_wait_s', value=30.0)]))
+        probe = harness.add(Probe(harness.context))
+        assert harness.wait_for(lambda: probe.status() is not None)
+        assert harness.wait_for(lambda: probe.state_pub.get_subscription_count() >= 1)
+        harness.wait_for(lambda: probe.setpoints, timeout=0.3)
+        assert probe.setpoints == []                         # silent: motors stay where they are
+        closed = [3.0, 4.0, 4.0, 4.0, 4.0, 1.0]
+        probe.measured(closed)
+        assert harness.wait_for(lambda: probe.setpoints)
+        first = probe.setpoints[0].position
+        assert all(abs(f - c) < 0.5 for f, c in zip(first, closed))   # from the hand, ramped
+        assert harness.wait_for(lambda: probe.status().state == 'opening')
+    finally:
+        harness.close()
 
 
 def test_bad_parameters_are_one_line_errors():

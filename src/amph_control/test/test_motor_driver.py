@@ -268,3 +268,18 @@ def test_bad_parameters_are_refused():
         make(gear_ratio=0.0)
     with pytest.raises(ValueError, match='stall_time_s'):
         make(stall_time_s=-1.0)
+
+
+def test_a_held_up_control_loop_is_not_taken_for_a_stall():
+    driver, hand = make(stall_time_s=0.3)
+    try:
+        clock = Clock(driver, hand)
+        clock.run(0.02, [6.0] * 5 + [1.5])
+        clock.now += 0.5                                   # the machine was busy: no steps
+        clock.faults += driver.step(clock.now)
+        clock.run(0.01, [6.0] * 5 + [1.5])
+        assert not clock.faults and not any(c.stalled for c in driver.channels)
+        clock.run(1.0, [6.0] * 5 + [1.5])
+        assert driver.states()[1][1] == pytest.approx(6.0, abs=0.05)
+    finally:
+        driver.close()

@@ -24,7 +24,7 @@ TARGETS = [3.0, 4.0, 4.0, 4.0, 4.0, 1.0]
 
 
 class Bench(Node):
-    """Plays the hand controller (setpoints, commands, status) and the hand's physics."""
+    """Plays the hand controller: setpoints, commands, status."""
 
     def __init__(self, context, hand):
         super().__init__('bench', context=context)
@@ -38,11 +38,7 @@ class Bench(Node):
         self.lock = threading.Lock()
         self.create_subscription(JointState, '/hand/motor_states', self._on_states,
                                  qos_profile_sensor_data)
-        self.create_timer(0.005, self._physics)
         self.create_timer(0.02, self._send)
-
-    def _physics(self):
-        self.hand.advance(0.005)
 
     def _send(self):
         if self.targets is not None:
@@ -63,7 +59,7 @@ def rig():
     harness = Harness()
     factory = make_pin_factory('mock')
     driver = harness.add(MotorDriverNode(pin_factory=factory, context=harness.context))
-    hand = MockHand(driver.core, factory)
+    hand = MockHand(driver.core, factory).couple()      # motors turn in the driver's steps
     bench = harness.add(Bench(harness.context, hand))
     assert harness.wait_for(lambda: bench.last_state() is not None
                             and bench.command_pub.get_subscription_count() >= 1)
@@ -122,7 +118,9 @@ def test_nan_setpoints_are_refused_and_the_driver_carries_on(rig):
         lambda: max(abs(p - t) for p, t in zip(positions(bench), TARGETS)) < 0.1, timeout=8)
     bench.targets = [math.nan] * 6
     assert harness.wait_for(lambda: len(bench.states) > 60)
-    assert [c.setpoint for c in driver.core.channels] == TARGETS
+    setpoints = [c.setpoint for c in driver.core.channels]   # the targets, or held there
+    assert setpoints == pytest.approx(TARGETS, abs=0.1) and not any(map(math.isnan, setpoints))
+    assert positions(bench) == pytest.approx(TARGETS, abs=0.1)
     bench.targets = [0.0] * 6
     assert harness.wait_for(lambda: max(positions(bench)) < 0.1, timeout=8)
 
