@@ -25,7 +25,7 @@ from std_msgs.msg import String
 import yaml
 
 ROS2 = shutil.which('ros2')
-SPIN = []
+SPIN = ['--spin-time', '8']   # an upper bound: the list verbs return once the graph settles
 
 
 def ros2(*args, timeout=30, env=None):

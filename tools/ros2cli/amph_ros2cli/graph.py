@@ -87,8 +87,8 @@ def discover(node, spin_time):
         snapshot = _graph_snapshot(node)
         if snapshot != last:
             last, changed = snapshot, now
-        own = (node.get_name(), node.get_namespace())
-        others = [pair for pair in snapshot[0] if tuple(pair) != own]
+        # other visible nodes (another ros2 command's hidden node says nothing about the rest)
+        others = [name for name, _ in snapshot[0] if not name.startswith(HIDDEN_PREFIX)]
         if others and now - changed >= SETTLE_TIME:
             return
         rclpy.spin_once(node, timeout_sec=0.05)
