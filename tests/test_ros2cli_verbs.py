@@ -9,6 +9,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -24,22 +25,43 @@ from rclpy.qos import QoSDurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 import yaml
 
-ROS2 = shutil.which('ros2')
+TOOL = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tools', 'ros2cli')
+MODE_FILE = os.path.join(sys.prefix, '.amph-ros-mode')
+
+
+def _ros2_command():
+    """The installed `ros2` when it is this package (wheels), else this package by module.
+
+    With an apt ROS 2 the real ros2cli is on PATH and this package is not installed; the
+    tests still check this implementation then, run as `python -m amph_ros2cli`.
+    """
+    path = shutil.which('ros2')
+    if path and os.path.dirname(path) == os.path.join(sys.prefix, 'bin'):
+        return [path], {}
+    pythonpath = os.pathsep.join(filter(None, [TOOL, os.environ.get('PYTHONPATH')]))
+    return [sys.executable, '-m', 'amph_ros2cli'], {'PYTHONPATH': pythonpath}
+
+
+ROS2, EXTRA_ENV = _ros2_command()
+
+
+def _env(env=None):
+    return dict(os.environ if env is None else env, **EXTRA_ENV)
+
+
 SPIN = ['--spin-time', '8']   # an upper bound: the list verbs return once the graph settles
 
 
 def ros2(*args, timeout=30, env=None):
     """Run `ros2 ARGS...`; return the CompletedProcess (text)."""
-    assert ROS2, 'no ros2 command on PATH: run `make setup`'
-    return subprocess.run([ROS2, *args], capture_output=True, text=True, timeout=timeout,
-                          env=env)
+    return subprocess.run([*ROS2, *args], capture_output=True, text=True, timeout=timeout,
+                          env=_env(env))
 
 
 def ros2_all(*calls, timeout=60, env=None):
     """Run several `ros2` calls concurrently (each waits mostly on discovery)."""
-    assert ROS2, 'no ros2 command on PATH: run `make setup`'
-    procs = [subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=env) for args in calls]
+    procs = [subprocess.Popen([*ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=_env(env)) for args in calls]
     results = []
     for args, proc in zip(calls, procs):
         out, err = proc.communicate(timeout=timeout)
@@ -110,6 +132,14 @@ def graph():
     g.close()
 
 
+def test_setup_installed_this_ros2_with_the_wheels():
+    with open(MODE_FILE) as stream:
+        mode = stream.read().strip()
+    assert mode in ('wheels', 'system')
+    if mode == 'wheels':   # no ros2cli in the wheels: `make setup` installs this one
+        assert ROS2 == [os.path.join(sys.prefix, 'bin', 'ros2')]
+
+
 def test_topic_list(graph):
     out, typed = ros2_all(['topic', 'list', *SPIN], ['topic', 'list', '-t', *SPIN])
     assert out.returncode == 0, out.stderr
@@ -167,9 +197,9 @@ def test_pub_times_rate_and_bad_field(graph):
 
 
 def test_pub_default_rate_until_ctrl_c(graph):
-    proc = subprocess.Popen([ROS2, 'topic', 'pub', '/test/command', 'amph_msgs/HandCommand',
+    proc = subprocess.Popen([*ROS2, 'topic', 'pub', '/test/command', 'amph_msgs/HandCommand',
                              '{source: rate}'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, env=_env())
     arrivals = []
 
     def seen():
@@ -228,8 +258,8 @@ def test_echo_timeout_and_unknown_topic(graph):
 
 
 def test_hz_reports_the_talkers_rate(graph):
-    proc = subprocess.Popen([ROS2, 'topic', 'hz', '/test/chatter'], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([*ROS2, 'topic', 'hz', '/test/chatter'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_env())
     lines = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
     reader.start()
