@@ -1,0 +1,73 @@
+"""JSGF grammar and pronunciation dictionary for the recogniser, generated from the parser's
+grammar and lexicon (one source of truth: recogniser and parser never disagree).
+
+Plain Python, no rclpy, no pocketsphinx.
+"""
+
+import re
+
+from amph_language.grammar import load_grammar
+
+
+def _rule_name(symbol):
+    return re.sub(r'[^A-Za-z0-9_]', '_', symbol)
+
+
+def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=()):
+    """Return JSGF text whose public rule <utterance> is 'keyword (<VP> | <S>)'.
+
+    Every non-terminal becomes a rule with its alternatives; every part-of-speech tag a rule
+    listing its words. The keyword is required (or optional with required=False). With
+    `garbage` words, the alternative `<garbage>+` competes with the commands (out-of-grammar
+    speech then decodes as garbage instead of being forced onto a command).
+    """
+    grammar = grammar or load_grammar()
+    lines = ['#JSGF V1.0;', '', f'grammar {name};', '']
+    start = ' | '.join(f'<{_rule_name(s)}>' for s in grammar.start)
+    kw = ''
+    if keyword:
+        kw = f'{keyword.lower()} ' if required else f'[{keyword.lower()}] '
+    if garbage:
+        lines.append(f'public <utterance> = ({kw}({start})) | (<garbage>+);')
+        lines.append('<garbage> = ' + ' | '.join(sorted(set(garbage))) + ';')
+    else:
+        lines.append(f'public <utterance> = {kw}({start});')
+    alternatives = {}
+    for rule in grammar.rules:
+        alternatives.setdefault(rule.lhs, []).append(
+            ' '.join(f'<{_rule_name(s)}>' for s in rule.rhs))
+    for lhs, alts in alternatives.items():
+        lines.append(f'<{_rule_name(lhs)}> = ' + ' | '.join(f'({a})' for a in alts) + ';')
+    for tag in sorted(grammar.tags):
+        lines.append(f'<{_rule_name(tag)}> = ' + ' | '.join(grammar.words_of(tag)) + ';')
+    return '\n'.join(lines) + '\n'
+
+
+def read_dictionary(path):
+    """Return {word: [phone strings]} of a CMU-style dictionary (variants 'word(2)' merged)."""
+    prons = {}
+    with open(path, encoding='utf-8', errors='replace') as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) < 2:
+                continue
+            word = re.sub(r'\(\d+\)$', '', parts[0]).lower()
+            phones = [p for p in parts[1:] if not p.startswith('#')]
+            prons.setdefault(word, []).append(' '.join(phones))
+    return prons
+
+
+def make_dictionary(words, full_dictionary):
+    """Return the dictionary text for `words`, pronunciations taken from `full_dictionary`.
+
+    Raises ValueError naming the words the shipped dictionary does not know.
+    """
+    prons = read_dictionary(full_dictionary)
+    missing = sorted(w for w in words if w.lower() not in prons)
+    if missing:
+        raise ValueError(f'not in the pronunciation dictionary: {", ".join(missing)}')
+    lines = []
+    for word in sorted({w.lower() for w in words}):
+        for i, phones in enumerate(prons[word]):
+            lines.append(f'{word}{"" if i == 0 else f"({i + 1})"} {phones}')
+    return '\n'.join(lines) + '\n'

@@ -1,0 +1,250 @@
+"""Speech recognition with pocketsphinx, constrained by the parser's own grammar (no rclpy).
+
+    rec = SpeechRecognizer(keyword='hand')
+    audio = load_wav('command.wav')            # -> int16 mono 16 kHz, converted if needed
+    rec.recognize(audio).text                  # 'perform a pinch grasp'
+
+The decoder uses pocketsphinx's shipped en-us acoustic model, a JSGF grammar generated from
+data/grammar.cfg + data/lexicon.txt and pronunciations copied from the shipped
+cmudict-en-us.dict. A command must follow the keyword ("hand, perform a pinch grasp"): the
+keyword is checked by pocketsphinx's keyword spotter at the start of the utterance, or it may
+come alone in the utterance just before the command. No network, no downloads.
+"""
+
+from dataclasses import dataclass
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from amph_language.grammar import load_grammar
+from amph_language.jsgf import make_dictionary, make_jsgf
+
+RATE = 16000
+
+#: An utterance of the keyword alone arms the recogniser for this long (seconds of audio).
+ARM_SECONDS = 5.0
+
+
+class AudioError(ValueError):
+    """Audio that cannot be used; str() is a one-line reason."""
+
+
+def model_paths():
+    """Return (acoustic model dir, dictionary file) of pocketsphinx's shipped en-us model."""
+    import pocketsphinx
+    base = pocketsphinx.get_model_path()
+    return os.path.join(base, 'en-us', 'en-us'), os.path.join(base, 'en-us',
+                                                              'cmudict-en-us.dict')
+
+
+def to_mono_16k(samples, rate):
+    """Return int16 mono 16 kHz audio from an array (frames[, channels]) at `rate` Hz.
+
+    Float input is taken as -1..1. Stereo is averaged; other rates are resampled (polyphase).
+    """
+    from scipy.signal import resample_poly
+    a = np.asarray(samples)
+    if a.ndim == 2:
+        a = a.astype(np.float64).mean(axis=1)
+    elif a.ndim != 1:
+        raise AudioError(f'audio must be 1-D or (frames, channels), got shape {a.shape}')
+    if a.size == 0:
+        raise AudioError('no audio samples')
+    if not np.issubdtype(a.dtype, np.integer):
+        a = np.asarray(a, dtype=np.float64)
+        if not np.all(np.isfinite(a)):
+            raise AudioError('audio holds NaN or infinite samples')
+        if np.max(np.abs(a)) <= 1.0:
+            a = a * 32767.0
+    rate = int(rate)
+    if rate < 4000 or rate > 192000:
+        raise AudioError(f'unusable sample rate {rate} Hz (need 4000..192000)')
+    if rate != RATE:
+        g = np.gcd(rate, RATE)
+        a = resample_poly(np.asarray(a, dtype=np.float64), RATE // g, rate // g)
+    return np.clip(np.round(a), -32768, 32767).astype(np.int16)
+
+
+def load_wav(path):
+    """Read an audio file (WAV, FLAC, ...) as int16 mono 16 kHz; AudioError on bad files."""
+    import soundfile
+    try:
+        data, rate = soundfile.read(path, dtype='float64', always_2d=True)
+    except (RuntimeError, OSError, soundfile.LibsndfileError) as exc:
+        raise AudioError(f'cannot read audio file {path}: {exc}') from exc
+    if data.shape[0] == 0:
+        raise AudioError(f'{path}: no audio samples')
+    return to_mono_16k(data if data.shape[1] > 1 else data[:, 0], rate)
+
+
+def add_noise(audio, snr_db, rng=None, kind='white'):
+    """Return int16 `audio` with white or pink noise added at `snr_db` (signal = its speech)."""
+    rng = rng if rng is not None else np.random.default_rng(0)
+    x = audio.astype(np.float64)
+    active = np.abs(x) > 0.05 * np.max(np.abs(x)) if x.size else x
+    power = np.mean(x[active] ** 2) if np.any(active) else 1.0
+    noise = rng.standard_normal(x.size)
+    if kind == 'pink':
+        spectrum = np.fft.rfft(noise)
+        f = np.arange(spectrum.size)
+        f[0] = 1
+        noise = np.fft.irfft(spectrum / np.sqrt(f), n=x.size)
+    noise *= np.sqrt(power / 10.0 ** (snr_db / 10.0) / np.mean(noise ** 2))
+    return np.clip(np.round(x + noise), -32768, 32767).astype(np.int16)
+
+
+@dataclass
+class SpeechResult:
+    """What the recogniser heard in one utterance."""
+
+    text: str = ''                # the command (keyword removed); '' when nothing accepted
+    heard: str = ''               # the raw grammar hypothesis
+    keyword: bool = False         # the keyword was spotted at the start
+    accepted: bool = False        # text is a command to pass on
+    reason: str = ''              # why not accepted
+    audio_s: float = 0.0
+    decode_s: float = 0.0
+
+    def to_dict(self):
+        """Return the fields as a dict."""
+        return dict(self.__dict__)
+
+
+class SpeechRecognizer:
+    """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
+
+    def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
+                 garbage=None):
+        """Build the decoder; `keyword=''` listens without a keyword.
+
+        dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
+        decoding: digital silence (synthesised or zero-padded audio) upsets the recogniser's
+        features, real microphones have such a floor anyway. wip, lw: pocketsphinx word
+        insertion penalty and language weight (tuned on synthesised commands, see
+        bench/bench_language.py). garbage: optional list of out-of-grammar filler words that
+        compete with the commands, so that other speech is rejected (None = none).
+        """
+        from pocketsphinx import Config, Decoder
+        from amph_language.parser import CykParser
+        self.grammar = grammar or load_grammar()
+        self.parser = CykParser(self.grammar)
+        self.keyword = (keyword or '').strip().lower()
+        self.dither = float(dither)
+        self.garbage = [w for w in (garbage or ()) if w not in self.grammar.lexicon
+                        and w != self.keyword]
+        self._armed_until = None
+        hmm, full_dict = model_paths()
+        words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
+        self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
+                              garbage=self.garbage)
+        with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
+            f.write(make_dictionary(words, full_dict))
+            dict_file = f.name
+        try:
+            config = Config(hmm=hmm, dict=dict_file, lm=None, loglevel='FATAL',
+                            wip=float(wip), lw=float(lw))
+            self.decoder = Decoder(config)
+        finally:
+            os.unlink(dict_file)
+        self.decoder.add_jsgf_string('command', self.jsgf)
+        self.decoder.activate_search('command')
+
+    def _decode(self, audio):
+        d = self.decoder
+        d.start_utt()
+        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        return hyp.hypstr if hyp else ''
+
+    def recognize(self, audio, at=None):
+        """Decode one utterance (int16 mono 16 kHz) and return a SpeechResult.
+
+        `at` is the utterance's time in the stream (seconds): a keyword said on its own
+        arms the recogniser for the next utterance within ARM_SECONDS. None for one file.
+        """
+        audio = np.ascontiguousarray(audio, dtype=np.int16)
+        t0 = time.perf_counter()
+        result = SpeechResult(audio_s=audio.size / RATE)
+        if audio.size < RATE // 10:
+            result.reason = 'too short (< 0.1 s)'
+            return result
+        if self.dither > 0:
+            noise = np.random.default_rng(12345).normal(0.0, self.dither, audio.size)
+            audio = np.clip(audio + np.round(noise), -32768, 32767).astype(np.int16)
+        hyp = self._decode(audio)
+        result.decode_s = time.perf_counter() - t0
+        result.heard = hyp
+        words = [w for w in hyp.split() if w not in self.garbage]
+        armed = at is not None and self._armed_until is not None and at <= self._armed_until
+        if self.keyword:
+            kw = self.keyword.split()
+            if words[:len(kw)] == kw and hyp.split()[:len(kw)] == kw:
+                result.keyword = True
+                words = words[len(kw):]
+                if not words and at is not None:
+                    self._armed_until = at + result.audio_s + ARM_SECONDS
+                    result.reason = 'keyword alone: listening for the command'
+                    return result
+            elif not armed:
+                result.reason = (f'no keyword {self.keyword!r} before the command'
+                                 if words else 'nothing in the grammar was recognised')
+                return result
+        if not words or any(w in self.garbage for w in hyp.split()):
+            result.reason = 'nothing in the grammar was recognised'
+            return result
+        try:
+            self.parser.parse(words)
+        except Exception as exc:  # noqa: BLE001 - ParseFailure: a partial hypothesis
+            result.reason = f'incomplete hypothesis {" ".join(words)!r}: {exc}'
+            return result
+        self._armed_until = None
+        result.text = ' '.join(words)
+        result.accepted = True
+        return result
+
+    def transcribe(self, audio):
+        """Decode a whole recording: every speech segment, accepted commands in order."""
+        return [r for r in self.stream(audio, final=True)]
+
+    def stream(self, samples, final=False):
+        """Feed int16 mono 16 kHz samples; return SpeechResults of utterances that ended."""
+        from pocketsphinx import Endpointer
+        if not hasattr(self, '_ep'):
+            self._ep = Endpointer(window=0.3, ratio=0.9, sample_rate=RATE)
+            self._pending = np.zeros(0, dtype=np.int16)
+            self._speech = []
+            self._speech_start = 0.0
+        ep = self._ep
+        n = ep.frame_bytes // 2
+        buf = np.concatenate([self._pending, np.asarray(samples, dtype=np.int16)])
+        out = []
+        i = 0
+        while i + n <= buf.size:
+            frame = buf[i:i + n]
+            i += n
+            prev = ep.in_speech
+            speech = ep.process(frame.tobytes())
+            if speech is not None:
+                if not prev:
+                    self._speech = []
+                    self._speech_start = ep.speech_start
+                self._speech.append(np.frombuffer(speech, dtype=np.int16))
+                if not ep.in_speech:
+                    out.append(self._finish())
+        self._pending = buf[i:]
+        if final:
+            if ep.in_speech:
+                rest = ep.end_stream(self._pending.tobytes())
+                if rest is not None:
+                    self._speech.append(np.frombuffer(rest, dtype=np.int16))
+                out.append(self._finish())
+            del self._ep
+        return out
+
+    def _finish(self):
+        audio = np.concatenate(self._speech) if self._speech else np.zeros(0, np.int16)
+        self._speech = []
+        return self.recognize(audio, at=self._speech_start)

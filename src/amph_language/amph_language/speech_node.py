@@ -1,0 +1,156 @@
+"""Speech node: audio -> pocketsphinx (grammar-constrained, keyword first) -> /speech/text.
+
+Audio sources (parameter `source`):
+  microphone  sounddevice / PortAudio input at 16 kHz mono (parameter `device`); a clear error
+              and exit when PortAudio or the device is absent.
+  files       the WAV files of parameter `files` (any rate, mono or stereo), once.
+  topic       /speech/audio, std_msgs/Int16MultiArray: 16 kHz mono 16-bit samples in `data`,
+              any chunk size (e.g. 1600 samples = 0.1 s), sent in order.
+Only utterances that begin with the keyword (parameter `keyword`, default "hand") and that the
+grammar covers are published, e.g. "hand, perform a pinch grasp" -> "perform a pinch grasp".
+"""
+
+import queue
+
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from std_msgs.msg import Int16MultiArray, String
+
+from amph_language.speech import AudioError, load_wav, RATE, SpeechRecognizer
+
+
+class SpeechNode(Node):
+    """Publishes recognised commands on /speech/text."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, build the recogniser and open the audio source."""
+        super().__init__('speech', **kwargs)
+        d = ParameterDescriptor
+        self.declare_parameter('source', 'microphone', d(
+            description='audio source: microphone, files or topic (/speech/audio)'))
+        self.declare_parameter('files', [''], d(
+            description='WAV files to recognise when source is "files"'))
+        self.declare_parameter('device', '', d(
+            description='sounddevice input device (name or index); empty = default'))
+        self.declare_parameter('keyword', 'hand', d(
+            description='word that must precede a command; empty = none needed'))
+        self.declare_parameter('block_s', 0.1, d(
+            description='microphone block length in seconds'))
+        self.source = self.get_parameter('source').value
+        if self.source not in ('microphone', 'files', 'topic'):
+            raise ValueError(f'parameter source must be microphone, files or topic, '
+                             f'not {self.source!r}')
+        self.recognizer = SpeechRecognizer(keyword=self.get_parameter('keyword').value)
+        qos = QoSProfile(depth=10)
+        self.text_pub = self.create_publisher(String, '/speech/text', qos)
+        self._audio = queue.Queue()
+        self._stream = None
+        self.done = False
+        if self.source == 'topic':
+            self.create_subscription(Int16MultiArray, '/speech/audio', self._on_audio, qos)
+        elif self.source == 'files':
+            files = [f for f in self.get_parameter('files').value if f]
+            if not files:
+                raise ValueError('parameter files is empty (source is "files")')
+            self._files = files
+            self._timer = self.create_timer(0.01, self._run_files)
+        else:
+            self._open_microphone()
+            self._timer = self.create_timer(0.05, self._drain)
+        self.get_logger().info(f'listening ({self.source}); say '
+                               f'"{self.recognizer.keyword or ""} <command>"'.replace('  ', ' '))
+
+    def _open_microphone(self):
+        try:
+            import sounddevice
+        except OSError as exc:
+            raise RuntimeError(f'no microphone input: {exc} (install PortAudio, e.g. '
+                               f'apt install libportaudio2)') from exc
+        device = self.get_parameter('device').value
+        device = int(device) if str(device).isdigit() else (device or None)
+        block = max(160, int(float(self.get_parameter('block_s').value) * RATE))
+
+        def callback(indata, _frames, _time, _status):
+            self._audio.put(indata[:, 0].copy())
+
+        try:
+            self._stream = sounddevice.InputStream(samplerate=RATE, channels=1, dtype='int16',
+                                                   blocksize=block, device=device,
+                                                   callback=callback)
+            self._stream.start()
+        except Exception as exc:  # noqa: BLE001 - PortAudio raises several kinds
+            raise RuntimeError(f'cannot open microphone {device or "(default)"}: {exc}') \
+                from exc
+
+    def _publish(self, results):
+        for r in results:
+            if r.accepted:
+                self.text_pub.publish(String(data=r.text))
+                self.get_logger().info(f'heard {r.text!r} ({r.decode_s * 1e3:.0f} ms for '
+                                       f'{r.audio_s:.1f} s)')
+            elif r.heard or r.reason:
+                self.get_logger().debug(f'ignored {r.heard!r}: {r.reason}')
+
+    def _on_audio(self, msg):
+        import numpy as np
+        samples = np.asarray(msg.data, dtype=np.int16)
+        if samples.size:
+            self._publish(self.recognizer.stream(samples))
+
+    def _drain(self):
+        import numpy as np
+        chunks = []
+        while True:
+            try:
+                chunks.append(self._audio.get_nowait())
+            except queue.Empty:
+                break
+        if chunks:
+            self._publish(self.recognizer.stream(np.concatenate(chunks)))
+
+    def _run_files(self):
+        self._timer.cancel()
+        for path in self._files:
+            try:
+                audio = load_wav(path)
+            except AudioError as exc:
+                self.get_logger().error(str(exc))
+                continue
+            self._publish(self.recognizer.transcribe(audio))
+        self.done = True
+
+    def destroy_node(self):
+        """Close the microphone stream."""
+        if self._stream is not None:
+            self._stream.stop()
+            self._stream.close()
+        super().destroy_node()
+
+
+def main(args=None):
+    """Run the node until shut down (or, for files, until they are recognised)."""
+    rclpy.init(args=args)
+    try:
+        node = SpeechNode()
+    except (RuntimeError, ValueError, OSError) as exc:
+        print(f'speech_node: {exc}')
+        rclpy.try_shutdown()
+        return 1
+    try:
+        while rclpy.ok() and not (node.source == 'files' and node.done):
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if node.source == 'files':
+            for _ in range(10):  # let the last publications leave
+                rclpy.spin_once(node, timeout_sec=0.05)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    main()
