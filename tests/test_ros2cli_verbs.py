@@ -282,8 +282,9 @@ def test_hz_reports_the_talkers_rate(graph):
 
 
 def test_service_call(graph):
-    out = ros2('service', 'call', '/test/retrain', 'amph_msgs/srv/Retrain',
-               '{mode: ADAPT, newest: 7}')
+    out, bad = ros2_all(['service', 'call', '/test/retrain', 'amph_msgs/srv/Retrain',
+                         '{mode: ADAPT, newest: 7}'],
+                        ['service', 'call', '/test/retrain', 'amph_msgs/Retrain', '{mdoe: 1}'])
     assert out.returncode == 0, out.stderr
     assert 'requester: making request: amph_msgs.srv.Retrain_Request(mode=1, newest=7)\n\n' \
         in out.stdout
@@ -291,7 +292,6 @@ def test_service_call(graph):
     assert response.startswith("amph_msgs.srv.Retrain_Response(success=True, "
                                "message='mode 1 newest 7', version='v8', "
                                "per_class_accuracy=[0.25, 0.25")
-    bad = ros2('service', 'call', '/test/retrain', 'amph_msgs/Retrain', '{mdoe: 1}')
     assert bad.returncode == 1
     assert bad.stderr.strip() == \
         "Failed to populate field: 'Retrain_Request' object has no attribute 'mdoe'"
