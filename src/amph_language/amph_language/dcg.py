@@ -143,8 +143,8 @@ class DcgModel:
     def probability(self, phrase, grounding, child_groundings):
         """Return p(phi = True | grounding, phrase, children's true groundings)."""
         w = self.weights
-        return _sigmoid(sum(w.get(f, 0.0) for f in features(phrase, grounding,
-                                                             child_groundings)))
+        names = features(phrase, grounding, child_groundings)
+        return _sigmoid(sum(w.get(f, 0.0) for f in names))
 
     def ground(self, tree):
         """Infer the correspondences of every phrase of `tree`, leaves first."""

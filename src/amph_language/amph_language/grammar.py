@@ -181,9 +181,10 @@ class Cnf:
 
     def rules_text(self):
         """Return the CNF rules, one per line (for documentation and debugging)."""
-        lines = [f'{r.lhs} -> {r.left} {r.right}' + (f'   [{" > ".join(r.chain)}]'
-                                                        if len(r.chain) > 1 else '')
-                 for r in self.binary]
+        lines = []
+        for r in self.binary:
+            chain = f'   [{" > ".join(r.chain)}]' if len(r.chain) > 1 else ''
+            lines.append(f'{r.lhs} -> {r.left} {r.right}{chain}')
         for word in sorted(self.lexical):
             for r in self.lexical[word]:
                 lines.append(f'{r.lhs} -> {word!r}   [{" > ".join(r.chain)}]')

@@ -1,5 +1,7 @@
-"""JSGF grammar and pronunciation dictionary for the recogniser, generated from the parser's
-grammar and lexicon (one source of truth: recogniser and parser never disagree).
+"""JSGF grammar and pronunciation dictionary of the recogniser, made from the parser's data.
+
+Generated from the parser's grammar and lexicon: one source of truth, so the recogniser
+never hears a sentence that the parser cannot parse.
 
 Plain Python, no rclpy, no pocketsphinx.
 """

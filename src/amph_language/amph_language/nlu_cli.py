@@ -1,7 +1,7 @@
 """`ros2 run amph_language nlu`: understand typed commands (parse + DCG grounding).
 
     nlu --text "perform a pinch grasp" --json
-    printf 'open hand\\nstop\\n' | nlu --stdin        # one utterance per line, JSON lines out
+    nlu --stdin < commands.txt        # one utterance per line, JSON lines out
 
 Fields: text, action (grasp|open|close|stop|power_down|null), grasp (name|null),
 failure (null|parse|grounding), parse, runtime_ms (+ correction, confidence, failure_reason,

@@ -1,0 +1,93 @@
+"""The recogniser's JSGF grammar comes from the parser's grammar: they accept the same text."""
+
+import random
+import re
+
+from amph_language.grammar import load_grammar
+from amph_language.jsgf import make_dictionary, make_jsgf, read_dictionary
+from amph_language.parser import CykParser
+from amph_language.speech import model_paths
+
+
+def _rules(jsgf):
+    rules = {}
+    for name, body in re.findall(r'^(?:public )?<(\w+)> = (.*);$', jsgf, re.M):
+        rules[name] = body
+    return rules
+
+
+def _expand(rules, body, rng, depth=0):
+    """Random sentence of a JSGF body (sequences, | alternatives, ( ) groups, [ ] options)."""
+    tokens = re.findall(r'<\w+>|[()|\[\]]|[a-z]+', body)
+    pos = [0]
+
+    def alternatives():
+        alts, seq = [], []
+        while pos[0] < len(tokens) and tokens[pos[0]] not in (')', ']'):
+            tok = tokens[pos[0]]
+            pos[0] += 1
+            if tok == '|':
+                alts.append(seq)
+                seq = []
+            elif tok in ('(', '['):
+                inner = alternatives()
+                pos[0] += 1
+                seq.append(('opt' if tok == '[' else 'grp', inner))
+            else:
+                seq.append(('tok', tok))
+        alts.append(seq)
+        return alts
+
+    def gen(alts):
+        out = []
+        for kind, val in rng.choice(alts):
+            if kind == 'tok':
+                out.extend(_expand(rules, rules[val[1:-1]], rng, depth + 1)
+                           if val.startswith('<') else [val])
+            elif kind == 'grp' or rng.random() < 0.5:
+                out.extend(gen(val))
+        return out
+
+    return gen(alternatives())
+
+
+def test_every_sentence_of_the_jsgf_parses():
+    grammar = load_grammar()
+    parser = CykParser(grammar)
+    jsgf = make_jsgf(grammar, keyword='hand')
+    rules = _rules(jsgf)
+    assert rules['utterance'].startswith('hand ')
+    rng = random.Random(7)
+    seen = set()
+    for _ in range(400):
+        words = _expand(rules, rules['utterance'], rng)
+        assert words[0] == 'hand'
+        parser.parse(words[1:])  # raises ParseFailure if the recogniser could say more
+        seen.update(words)
+    assert set(grammar.words()) <= seen | {'hand'}
+
+
+def test_jsgf_loads_in_pocketsphinx_and_words_have_pronunciations():
+    from pocketsphinx import Config, Decoder
+    grammar = load_grammar()
+    hmm, full = model_paths()
+    text = make_dictionary(set(grammar.words()) | {'hand'}, full)
+    prons = read_dictionary(full)
+    for line in text.splitlines():
+        word = re.sub(r'\(\d+\)$', '', line.split()[0])
+        assert ' '.join(line.split()[1:]) in prons[word]
+    assert {re.sub(r'\(\d+\)$', '', x.split()[0]) for x in text.splitlines()} == \
+        set(grammar.words()) | {'hand'}
+    import tempfile
+    with tempfile.NamedTemporaryFile('w', suffix='.dict') as f:
+        f.write(text)
+        f.flush()
+        decoder = Decoder(Config(hmm=hmm, dict=f.name, lm=None, loglevel='FATAL'))
+        decoder.add_jsgf_string('command', make_jsgf(grammar, keyword='hand'))
+
+
+def test_missing_pronunciation_is_named():
+    import pytest
+    _hmm, full = model_paths()
+    with pytest.raises(ValueError, match='qwxzzy'):
+        make_dictionary({'hand', 'qwxzzy'}, full)

@@ -1,0 +1,88 @@
+"""Speech recognition of synthesised commands (espeak-ng), keyword, audio conversion."""
+
+import numpy as np
+import pytest
+import soundfile
+
+from amph_language.nlu import Understander
+from amph_language.speech import AudioError, load_wav, RATE, SpeechRecognizer, to_mono_16k
+from amph_language.synth import synthesise
+
+
+@pytest.fixture(scope='module')
+def rec():
+    return SpeechRecognizer(keyword='hand')
+
+
+@pytest.fixture(scope='module')
+def nlu():
+    return Understander()
+
+
+@pytest.mark.parametrize('spoken,expected', [
+    ('hand, perform a spherical grasp', ('grasp', 'spherical')),
+    ('hand, open hand', ('open', None)),
+    ('hand, perform a pinch grasp', ('grasp', 'pinch')),
+])
+def test_synthesised_command_is_understood(rec, nlu, spoken, expected):
+    result = rec.recognize(synthesise(spoken, 'en-us', 160))
+    assert result.accepted and result.keyword, result
+    r = nlu.understand(result.text)
+    assert (r.action, r.grasp) == expected, (result.text, r)
+    assert result.decode_s < result.audio_s  # faster than real time even on a busy machine
+
+
+def test_without_keyword_nothing_is_accepted(rec):
+    for spoken in ['perform a spherical grasp', 'what time is it']:
+        result = rec.recognize(synthesise(spoken, 'en-us', 160))
+        assert not result.accepted and result.text == '', result
+        assert result.reason
+
+
+def test_no_keyword_mode():
+    rec = SpeechRecognizer(keyword='')
+    result = rec.recognize(synthesise('perform a spherical grasp', 'en-us', 160))
+    assert result.accepted and 'spherical' in result.text
+
+
+def test_stream_in_chunks_matches_whole(rec):
+    audio = synthesise('hand, perform a spherical grasp', 'en-us', 160, pad_s=1.0)
+    out = []
+    for i in range(0, audio.size, 1600):
+        out.extend(rec.stream(audio[i:i + 1600]))
+    out.extend(rec.stream(np.zeros(RATE, np.int16), final=True))
+    accepted = [r.text for r in out if r.accepted]
+    assert len(accepted) == 1 and 'spherical' in accepted[0]
+
+
+def test_wav_conversion(tmp_path, rec):
+    audio = synthesise('hand, perform a spherical grasp', 'en-us', 160)
+    stereo = np.stack([audio, audio], axis=1)
+    soundfile.write(tmp_path / 'stereo.wav', stereo, RATE)
+    from scipy.signal import resample_poly
+    soundfile.write(tmp_path / 'rate44k.wav',
+                    resample_poly(audio.astype(float), 441, 160).astype(np.int16), 44100)
+    soundfile.write(tmp_path / 'rate8k.wav',
+                    resample_poly(audio.astype(float), 1, 2).astype(np.int16), 8000)
+    for name in ['stereo.wav', 'rate44k.wav']:
+        loaded = load_wav(str(tmp_path / name))
+        assert loaded.dtype == np.int16 and abs(loaded.size - audio.size) < 50
+        assert 'spherical' in rec.recognize(loaded).text, name
+    assert load_wav(str(tmp_path / 'rate8k.wav')).size == pytest.approx(audio.size, abs=50)
+
+
+def test_bad_audio(tmp_path, rec):
+    (tmp_path / 'text.wav').write_text('not audio at all')
+    soundfile.write(tmp_path / 'empty.wav', np.zeros(0, np.int16), RATE)
+    for name in ['text.wav', 'empty.wav', 'missing.wav']:
+        with pytest.raises(AudioError):
+            load_wav(str(tmp_path / name))
+    with pytest.raises(AudioError):
+        to_mono_16k(np.array([0.1, np.nan, 0.2]), RATE)
+    with pytest.raises(AudioError):
+        to_mono_16k(np.zeros((2, 2, 2)), RATE)
+    with pytest.raises(AudioError):
+        to_mono_16k(np.zeros(100), 100)
+    assert not rec.recognize(np.zeros(100, np.int16)).accepted
+    noise = np.random.default_rng(0).normal(0, 3000, RATE * 2).astype(np.int16)
+    assert not rec.recognize(noise).accepted
