@@ -69,9 +69,9 @@ class NluNode(Node):
 
     def _on_text(self, msg):
         result = self.nlu.understand(msg.data)
-        self.handle(result)
+        self.publish_result(result)
 
-    def handle(self, result):
+    def publish_result(self, result):
         """Publish the result, and the command and label when understood."""
         stamp = self.get_clock().now().to_msg()
         self.result_pub.publish(to_message(result, stamp))
