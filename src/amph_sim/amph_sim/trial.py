@@ -3,12 +3,11 @@
 The thumb turns to the grasp's opposition first (the hand approaches pre-shaped), then the
 object stands at a randomised pose within reach in front of the palm and the grasp's
 posture (amph_control's table) is ramped in at the posture's speed, as the hand
-controller would, and held until the motors settle, while a fixture of limited force
-(5x the object's weight, at least 1 N) steadies the object where it stands; the fixture
-is released; then the hand lifts 12 cm off the
+controller would, and held until the motors settle; then the hand lifts 12 cm off the
 stand in 1 s and shakes (+-2 cm at 2.5 Hz along each axis in turn, peaks of about 0.5 g).
 Held means the object is still in the hand at the end: it has moved less than 3 cm
-relative to the palm since the grasp closed, and it is off the stand.
+relative to the palm between 0.2 s after the grasp settled and the end of the shake,
+i.e. it travelled up with the hand and stayed there.
 """
 
 import math
@@ -22,7 +21,6 @@ LIFT_M = 0.12
 SHAKE_M = 0.02
 SHAKE_HZ = 2.5
 HELD_TOLERANCE_M = 0.03
-FIXTURE_WEIGHTS = 5.0
 
 
 def _palm_relative(world):
@@ -66,15 +64,11 @@ def run_trial(world, name, targets, speed, seed, snapshot=None):
     # with the hand pre-shaped), then the object is offered and the fingers close.
     preshape = dict(world.model.setpoints, thumb_rotation=targets[-1])
     ramp_to(world, preshape, speed, settle_s=0.2)
-    spec = world.place_object(name, randomize=True, seed=seed)
+    world.place_object(name, randomize=True, seed=seed)
     world.step(24)
-    # While the fingers close, the object is steadied where it stands (as on a table, or
-    # held by the other hand): a fixture of limited force, released before the lift.
-    fixture = world.fix_object(max(1.0, FIXTURE_WEIGHTS * spec.mass * 9.81))
     ramp_to(world, dict(zip(MOTOR_NAMES, targets)), speed)
-    world.release_fixture(fixture)
-    world.step(24)
-    closed = _palm_relative(world)
+    world.step(int(0.2 / world.timestep))
+    closed = _palm_relative(world)        # the grasp as it sits when the hand has closed
     start = np.array(world.hand_position)
     dt = world.timestep
     steps = int(1.0 / dt)

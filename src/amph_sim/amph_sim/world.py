@@ -327,20 +327,6 @@ class World:
             return None
         return pb.getBasePositionAndOrientation(self.object, physicsClientId=self.client)[0]
 
-    def fix_object(self, max_force):
-        """Hold the object where it is with a fixed constraint of limited force; return it."""
-        c = self.client
-        pos, orn = pb.getBasePositionAndOrientation(self.object, physicsClientId=c)
-        fixture = pb.createConstraint(self.object, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0),
-                                      (0, 0, 0), pos, childFrameOrientation=orn,
-                                      physicsClientId=c)
-        pb.changeConstraint(fixture, maxForce=max_force, physicsClientId=c)
-        return fixture
-
-    def release_fixture(self, fixture):
-        """Remove a constraint made by fix_object."""
-        pb.removeConstraint(fixture, physicsClientId=self.client)
-
     def drop_stand(self):
         """Move the stand away (the object is then only held by the hand)."""
         pb.resetBasePositionAndOrientation(self.stand, (0, -5, -2), (0, 0, 0, 1),
