@@ -150,6 +150,18 @@ def goals(curve):
     }
 
 
+def _peak_rss_mb():
+    """Peak resident memory of this process (VmHWM; ru_maxrss survives exec)."""
+    try:
+        with open('/proc/self/status') as f:
+            for line in f:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _child(task, arch, payload, queue):
     """Run one measured task in a fresh process; report time and peak memory."""
     import torch
@@ -159,7 +171,7 @@ def _child(task, arch, payload, queue):
     from amph_perception.vision.trainer import adapt, AdaptRecipe, recipe_for, train_default
     data = np.load(payload['npz'])
     x, y = data['x'], data['y']
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = _peak_rss_mb()
     cpu0 = time.process_time()
     out = {}
     if task == 'infer':
@@ -185,8 +197,8 @@ def _child(task, arch, payload, queue):
         t0 = time.perf_counter()
         adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe())
         out = {'seconds': time.perf_counter() - t0, 'new_examples': n}
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    out.update(peak_rss_mb=peak / 1024, increase_mb=(peak - base) / 1024,
+    peak = _peak_rss_mb()
+    out.update(peak_rss_mb=peak, increase_mb=peak - base,
                cpu_s=time.process_time() - cpu0, load_average=os.getloadavg()[0])
     queue.put(out)
 
@@ -240,6 +252,8 @@ def main(argv=None):
     parser.add_argument('--step', type=int, default=20, help='new-object examples per step')
     parser.add_argument('--arch', nargs='+', default=['cnn', 'paper_mlp'])
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--speed-only', action='store_true',
+                        help='re-measure speed and memory only, keep the curves of --out')
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'vision.json'))
     parser.add_argument('--plot', default=os.path.join(TOP, 'docs', 'img',
                                                        'vision_adaptation.png'))
@@ -268,7 +282,10 @@ def main(argv=None):
               'data': dict(data_info, n_train=int(len(y)), n_test=int(len(yt)),
                            per_object_train={o: int((objs == o).sum()) for o in set(objs)}),
               'paper': PAPER, 'models': {}, 'speed': {}}
-    for arch in args.arch:
+    if args.speed_only:
+        with open(args.out) as f:
+            result['models'] = json.load(f)['models']
+    for arch in args.arch if not args.speed_only else ():
         print(f'{arch}: adaptation experiment', flush=True)
         result['models'][arch] = experiment(arch, x, y, objs, xt, yt, objt, args.step, args.seed)
     npz = os.path.join(TOP, 'out', 'bench', 'vision_inputs.npz')
@@ -330,9 +347,12 @@ def print_table(result):
         inf, tr, ad = (sp['inference_1_thread'], sp['full_retrain_1_thread'],
                        sp['fast_adapt_1_thread'])
         print(f'  {arch:9s} inference {inf["median_ms"]:.2f} ms/frame (p95 {inf["p95_ms"]:.2f}, '
-              f'peak {inf["peak_rss_mb"]:.0f} MB) | full retrain {tr["seconds"]:.1f} s on '
-              f'{tr["images"]} images (peak {tr["peak_rss_mb"]:.0f} MB) | adapt '
-              f'{ad["seconds"]:.2f} s (peak {ad["peak_rss_mb"]:.0f} MB)')
+              f'peak {inf["peak_rss_mb"]:.0f} MB) | full retrain {tr["seconds"]:.1f} s '
+              f'(CPU {tr["cpu_s"]:.1f} s) on {tr["images"]} images (peak '
+              f'{tr["peak_rss_mb"]:.0f} MB) | adapt {ad["seconds"]:.2f} s (CPU '
+              f'{ad["cpu_s"]:.2f} s, peak {ad["peak_rss_mb"]:.0f} MB)')
+        print(f'  {"":9s} adaptation steps in the experiment: '
+              + ', '.join(f'{t:.2f}' for t in result['models'][arch]['adapt_s']) + ' s')
     for name, g in result.get('goals', {}).items():
         print(f'  goal {name}: {g["value"]:.3f} (goal {g["goal"]}) '
               f'{"MET" if g["met"] else "NOT MET"}')

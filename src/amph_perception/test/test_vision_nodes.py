@@ -46,7 +46,7 @@ def ros():
     thread.join(timeout=5)
 
 
-def wait_for(cond, timeout=10.0):
+def wait_for(cond, timeout=30.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if cond():

@@ -30,7 +30,7 @@ class PaperMLP(nn.Module):
 
     @property
     def head(self):
-        """The output layer (50 -> 6)."""
+        """Return the output layer (50 -> 6)."""
         return self.net[-1]
 
 
