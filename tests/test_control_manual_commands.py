@@ -3,8 +3,7 @@
 The lines are read from src/amph_control/README.md (so the documentation cannot drift from
 what is tested) and run with the workspace's `ros2` command against a hand controller node
 in this process; a pretend classifier streams fresh predictions so CLOSE has one to use.
-The sentence line is checked to arrive on /nlu/text and to be understood as a tripod grasp by
-amph_language's understander (the core the NLU node runs).
+The sentence goes through amph_language's NLU node, also live in this process.
 """
 
 import os
@@ -16,7 +15,7 @@ import threading
 import time
 
 from amph_control.hand_controller_node import HandControllerNode
-from amph_language.nlu import Understander
+from amph_language.nlu_node import NluNode
 from amph_msgs.msg import GraspPrediction, HandStatus
 import rclpy
 from rclpy.context import Context
@@ -90,9 +89,10 @@ def test_readme_lines_drive_a_live_controller():
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
     controller = HandControllerNode(context=context)
+    nlu = NluNode(context=context)
     watcher = Watcher(context)
-    executor.add_node(controller)
-    executor.add_node(watcher)
+    for node in (controller, nlu, watcher):
+        executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     try:
@@ -109,10 +109,9 @@ def test_readme_lines_drive_a_live_controller():
             payload = line.split('"')[1]
             if line.split()[4] == '/nlu/text':
                 sentence = re.search(r"data: '([^']*)'", payload).group(1)
-                typed(line, lambda s: True)
-                assert wait_for(lambda: sentence in watcher.texts)
-                understood = Understander().understand(sentence)   # what the NLU node does
-                assert (understood.action, understood.grasp) == ('grasp', 'tripod')
+                typed(line, lambda s: s.source == 'nlu' and s.active_grasp == 'tripod'
+                      and s.motors_enabled)          # the NLU node commanded the grasp
+                assert sentence in watcher.texts
                 continue
             action = int(re.search(r'action: (\d)', payload).group(1))
             grasp = re.search(r'grasp: (\w+)', payload)
@@ -138,6 +137,6 @@ def test_readme_lines_drive_a_live_controller():
     finally:
         executor.shutdown()
         spinner.join(timeout=5)
-        controller.destroy_node()
-        watcher.destroy_node()
+        for node in (controller, nlu, watcher):
+            node.destroy_node()
         rclpy.shutdown(context=context)
