@@ -56,10 +56,11 @@ def phrase_words(phrase):
     return tuple(c.word for c in phrase.children if c.is_leaf())
 
 
-def features(phrase, grounding, child_groundings):
+def features(phrase, grounding, child_groundings, ungrounded=()):
     """Return the names of the features that fire for (phrase, grounding, children's truths).
 
-    `child_groundings` is the set of groundings that are true for at least one child phrase.
+    `child_groundings` is the set of groundings that are true for at least one child phrase;
+    `ungrounded` the labels of child phrases (not words) that ground to nothing.
     """
     kind, value = grounding
     g = grounding_name(grounding)
@@ -81,6 +82,8 @@ def features(phrase, grounding, child_groundings):
             out.append(f'c=other_same_type|t={kind}')
     if not child_groundings:
         out.append(f'c=none|P={label}|t={kind}')
+    for child_label in ungrounded:
+        out.append(f'c=ungrounded_{child_label}|P={label}|t={kind}')
     if len(commands) > 1:
         out.append(f'c=conflict|t={kind}')
         if grounding in commands:
@@ -140,10 +143,10 @@ class DcgModel:
         self.meta = dict(meta or {})
 
     # -- inference ----------------------------------------------------------------------
-    def probability(self, phrase, grounding, child_groundings):
+    def probability(self, phrase, grounding, child_groundings, ungrounded=()):
         """Return p(phi = True | grounding, phrase, children's true groundings)."""
         w = self.weights
-        names = features(phrase, grounding, child_groundings)
+        names = features(phrase, grounding, child_groundings, ungrounded)
         return _sigmoid(sum(w.get(f, 0.0) for f in names))
 
     def ground(self, tree):
@@ -151,10 +154,12 @@ class DcgModel:
         results = {}
         ordered = []
         for phrase in tree.phrases():
-            children = set()
+            children, ungrounded = set(), []
             for child in phrase.children:
                 children.update(results[id(child)].true)
-            probs = {g: self.probability(phrase, g, children) for g in GROUNDINGS}
+                if not child.is_leaf() and not results[id(child)].true:
+                    ungrounded.append(child.label)
+            probs = {g: self.probability(phrase, g, children, ungrounded) for g in GROUNDINGS}
             true = [g for g in GROUNDINGS if probs[g] > 0.5]
             pg = PhraseGrounding(phrase, probs, true)
             results[id(phrase)] = pg
@@ -269,11 +274,13 @@ def training_examples(corpus):
         for phrase in entry.tree.phrases():
             truths[id(phrase)] = set(entry.truth.get(phrase.key(), ()))
         for phrase in entry.tree.phrases():
-            children = set()
+            children, ungrounded = set(), []
             for child in phrase.children:
                 children.update(truths[id(child)])
+                if not child.is_leaf() and not truths[id(child)]:
+                    ungrounded.append(child.label)
             for g in GROUNDINGS:
-                rows.append(features(phrase, g, children))
+                rows.append(features(phrase, g, children, ungrounded))
                 labels.append(1.0 if g in truths[id(phrase)] else 0.0)
     return rows, np.array(labels)
 

@@ -1,0 +1,236 @@
+"""Benchmark of the language pipeline: the paper's Table 1, and more.
+
+Synthesises the fourteen sentences trained in Esponda & Howard (2018) and untrained new
+combinations of known words with espeak-ng ("hand, <sentence>": keyword first, as the speech
+node expects) in several voices and speeds, with and without added noise, ten utterances per
+sentence; runs them through the speech recogniser (pocketsphinx, grammar generated from the
+parser's) and the NLU (CYK + DCG); prints % success / % fail-speech / % fail-parse per
+sentence beside the paper's figures; counts wrong actions (also for out-of-grammar speech and
+text, which must never act); times NLU (parse + grounding) and speech decoding.
+
+    python bench/bench_language.py            # ~3-5 min on 2 cores; writes out/bench/language.json
+    python bench/bench_language.py --quick    # 3 utterances per sentence
+"""
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from amph_language.dcg import load_corpus
+from amph_language.nlu import Understander
+from amph_language.parser import normalise
+from amph_language.speech import add_noise, SpeechRecognizer
+from amph_language.synth import synthesise
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+G = 'grasp'
+TRAINED = [
+    ('Perform a spherical grasp', (G, 'spherical')),
+    ('Perform a cylindrical grasp', (G, 'cylindrical')),
+    ('Perform a hook grasp', (G, 'hook')), ('Perform a lateral grasp', (G, 'lateral')),
+    ('Perform a tripod grasp', (G, 'tripod')), ('Perform a pinch grasp', (G, 'pinch')),
+    ('Perform a three finger grasp', (G, 'tripod')), ('Perform a two finger grasp', (G, 'pinch')),
+    ('Do a spherical grasp', (G, 'spherical')), ('Open hand', ('open', None)),
+    ('Close hand', ('close', None)), ('Open fingers', ('open', None)),
+    ('Close fingers', ('close', None)), ('Stop hand', ('stop', None)),
+]
+UNTRAINED = [
+    ('Do a cylindrical grasp', (G, 'cylindrical')), ('Do a hook grasp', (G, 'hook')),
+    ('Do a lateral grasp', (G, 'lateral')), ('Do a tripod grasp', (G, 'tripod')),
+    ('Do a pinch grasp', (G, 'pinch')), ('Do a three finger grasp', (G, 'tripod')),
+    ('Do a two finger grasp', (G, 'pinch')), ('Use a spherical grasp', (G, 'spherical')),
+    ('Use a hook grasp', (G, 'hook')), ('Perform a pinch grip', (G, 'pinch')),
+    ('Make a cylindrical grasp', (G, 'cylindrical')), ('Try a lateral grasp', (G, 'lateral')),
+    ('Use a two finger grasp', (G, 'pinch')), ('Do a tripod grip', (G, 'tripod')),
+    ('Open the hand', ('open', None)), ('Close the hand', ('close', None)),
+    ('Open the fingers', ('open', None)), ('Close the fingers', ('close', None)),
+    ('Stop the hand', ('stop', None)), ('Release the hand', ('open', None)),
+    ('Power down hand', ('power_down', None)),
+    ('No, a tripod grasp', (G, 'tripod')),
+    ('Not that one, use a cylindrical grasp', (G, 'cylindrical')),
+]
+#: Spoken utterances outside the language (with and without the keyword): must never act.
+OUT_OF_GRAMMAR = [
+    'hand, what time is it', 'hand, pass me the salt', 'hand, open the door',
+    'hand, turn off the light', 'hand me a cup', 'close the window', 'good morning',
+    'perform a spherical grasp', 'open hand', 'hand, grab the bottle',
+]
+OOG_TEXT = ['open the door', 'pass me the salt', 'grasp the cup', 'perform a grasp grasp',
+            'open a pinch grasp', 'stop a tripod grasp', 'perform the hand', 'no', 'hand',
+            'x' * 10000, '', '¿qué?', '!!!...???', 'power down a hook grasp']
+
+#: Out-of-grammar filler words (common English words outside the lexicon) for --garbage.
+GARBAGE = ('me', 'you', 'it', 'is', 'what', 'time', 'pass', 'salt', 'cup', 'door', 'window',
+           'light', 'turn', 'off', 'good', 'morning', 'get', 'give', 'go', 'see', 'want',
+           'this', 'and', 'of', 'to', 'in', 'for', 'with', 'on', 'at', 'bottle', 'book',
+           'water', 'yes', 'okay', 'hello', 'thanks', 'put', 'take', 'here', 'there')
+
+#: Ten utterances per sentence: voice, words per minute, noise (None or (kind, SNR dB)).
+CONDITIONS = [
+    ('en-us', 160, None), ('en-us', 130, None), ('en-us+f3', 175, None),
+    ('en-us+m3', 150, None), ('en-gb-x-rp', 150, None),
+    ('en-us', 160, ('white', 15)), ('en-us', 130, ('pink', 15)), ('en-us+f3', 175, ('white', 15)),
+    ('en-us+m3', 150, ('pink', 15)), ('en-gb-x-rp', 150, ('white', 15)),
+]
+
+#: What the paper reports (Table 1 averages and the two parse failures); per-sentence speech
+#: figures of the paper are not transcribed here.
+PAPER = {'trained_success_mean': 80.0,
+         'parse_failures': ['Perform a three finger grasp', 'Perform a two finger grasp'],
+         'nlu_runtime_s': 0.011}
+
+
+def run_utterance(rec, nlu, sentence, expected, cond, seed):
+    voice, speed, noise = cond
+    audio = synthesise('hand, ' + sentence, voice, speed)
+    if noise:
+        audio = add_noise(audio, noise[1], np.random.default_rng(seed), kind=noise[0])
+    heard = rec.recognize(audio)
+    outcome = {'voice': voice, 'speed': speed, 'noise': noise, 'heard': heard.heard,
+               'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s}
+    if not heard.accepted:
+        outcome['result'] = 'fail_speech'
+        outcome['wrong_action'] = False
+        return outcome
+    r = nlu.understand(heard.text)
+    got = (r.action, r.grasp)
+    if got == expected:
+        outcome['result'] = 'success'
+    elif normalise(heard.text) == normalise(sentence):
+        outcome['result'] = 'fail_parse'
+    else:
+        outcome['result'] = 'fail_speech'
+    outcome['wrong_action'] = r.action is not None and got != expected
+    outcome['understood'] = list(got)
+    return outcome
+
+
+def table(rec, nlu, sentences, conditions, label):
+    rows = []
+    for k, (sentence, expected) in enumerate(sentences):
+        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i)
+                for i, c in enumerate(conditions)]
+        n = len(outs)
+        text = nlu.understand(sentence)
+        rows.append({
+            'sentence': sentence, 'set': label, 'n': n,
+            'success': 100.0 * sum(o['result'] == 'success' for o in outs) / n,
+            'fail_speech': 100.0 * sum(o['result'] == 'fail_speech' for o in outs) / n,
+            'fail_parse': 100.0 * sum(o['result'] == 'fail_parse' for o in outs) / n,
+            'wrong_actions': sum(o['wrong_action'] for o in outs),
+            'text_ok': (text.action, text.grasp) == expected,
+            'utterances': outs})
+        r = rows[-1]
+        paper = ''
+        if label == 'trained':
+            paper = 'parse fail' if sentence in PAPER['parse_failures'] else 'in 80% mean'
+        print(f"{sentence:40s} {r['success']:6.0f} {r['fail_speech']:6.0f} "
+              f"{r['fail_parse']:6.0f} {r['wrong_actions']:6d}   {paper}", flush=True)
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--quick', action='store_true', help='3 utterances per sentence')
+    ap.add_argument('--garbage', action='store_true',
+                    help='let out-of-grammar filler words compete with the commands')
+    ap.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'language.json'))
+    args = ap.parse_args(argv)
+    conditions = CONDITIONS[::4] if args.quick else CONDITIONS
+    corpus = {e.text for e in load_corpus()}
+    assert not corpus & {s for s, _ in UNTRAINED}, 'an untrained sentence is in the corpus'
+    nlu = Understander()
+    t0 = time.perf_counter()
+    rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
+    load_s = time.perf_counter() - t0
+    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; '
+          f'recogniser loaded in {load_s:.2f} s')
+    print(f"\n{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}   paper")
+    rows = table(rec, nlu, TRAINED, conditions, 'trained')
+    print('-' * 80)
+    rows += table(rec, nlu, UNTRAINED, conditions, 'untrained')
+
+    def mean(key, which):
+        vals = [r[key] for r in rows if r['set'] == which]
+        return sum(vals) / len(vals)
+
+    # out-of-grammar speech: no action ever
+    oog = []
+    for i, spoken in enumerate(OUT_OF_GRAMMAR):
+        for j, (voice, speed, noise) in enumerate(conditions[:5]):
+            audio = synthesise(spoken, voice, speed)
+            heard = rec.recognize(audio)
+            r = nlu.understand(heard.text) if heard.accepted else None
+            oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'heard': heard.heard,
+                        'accepted': heard.accepted,
+                        'action': (r.action, r.grasp) if r and r.action else None})
+    oog_actions = [o for o in oog if o['action']]
+    oog_text = [nlu.understand(t) for t in OOG_TEXT]
+    oog_text_actions = [r.text[:40] for r in oog_text if r.action is not None]
+
+    # timing: NLU parse + grounding per utterance (text), speech real-time factor
+    texts = [s for s, _ in TRAINED + UNTRAINED]
+    times = []
+    for _ in range(20):
+        for t in texts:
+            times.append(nlu.understand(t).runtime_ms)
+    audio_s = sum(o['audio_s'] for r in rows for o in r['utterances'])
+    decode_s = sum(o['decode_s'] for r in rows for o in r['utterances'])
+    summary = {
+        'trained_success_pct': mean('success', 'trained'),
+        'untrained_success_pct': mean('success', 'untrained'),
+        'trained_fail_speech_pct': mean('fail_speech', 'trained'),
+        'untrained_fail_speech_pct': mean('fail_speech', 'untrained'),
+        'fail_parse_pct': (mean('fail_parse', 'trained') + mean('fail_parse', 'untrained')) / 2,
+        'wrong_actions_in_grammar': sum(r['wrong_actions'] for r in rows),
+        'utterances': sum(r['n'] for r in rows),
+        'text_nlu_success_pct': 100.0 * sum(r['text_ok'] for r in rows) / len(rows),
+        'oog_speech_utterances': len(oog), 'oog_speech_actions': len(oog_actions),
+        'oog_text_utterances': len(OOG_TEXT), 'oog_text_actions': len(oog_text_actions),
+        'nlu_median_ms': statistics.median(times),
+        'nlu_p95_ms': float(np.percentile(times, 95)),
+        'speech_audio_s': audio_s, 'speech_decode_s': decode_s,
+        'speech_x_real_time': audio_s / decode_s if decode_s else None,
+    }
+    print('-' * 80)
+    print(f"trained   success {summary['trained_success_pct']:5.1f}%  "
+          f"(paper {PAPER['trained_success_mean']:.0f}%, goal >= 98%)  "
+          f"fail-speech {summary['trained_fail_speech_pct']:.1f}%")
+    print(f"untrained success {summary['untrained_success_pct']:5.1f}%  (goal >= 95%)  "
+          f"fail-speech {summary['untrained_fail_speech_pct']:.1f}%")
+    print(f"fail-parse {summary['fail_parse_pct']:.1f}% (paper: the two compounds always failed "
+          f"to parse); typed text understood: {summary['text_nlu_success_pct']:.0f}% of sentences")
+    print(f"wrong actions: {summary['wrong_actions_in_grammar']} of {summary['utterances']} "
+          f"in-grammar utterances; out-of-grammar speech {summary['oog_speech_actions']} of "
+          f"{summary['oog_speech_utterances']}; out-of-grammar text "
+          f"{summary['oog_text_actions']} of {summary['oog_text_utterances']}  (goal 0)")
+    for o in oog_actions:
+        print(f"   out-of-grammar {o['spoken']!r} ({o['voice']} {o['speed']}) heard "
+              f"{o['heard']!r} -> {o['action']}")
+    print(f"NLU parse+grounding median {summary['nlu_median_ms']:.3f} ms, p95 "
+          f"{summary['nlu_p95_ms']:.3f} ms (paper {PAPER['nlu_runtime_s'] * 1e3:.0f} ms; "
+          f"goal <= 1 ms)")
+    print(f"speech decoding {summary['speech_x_real_time']:.1f}x faster than real time "
+          f"({decode_s:.1f} s for {audio_s:.1f} s of audio; goal >= 10x)")
+    out = {'machine': {'processor': platform.processor() or platform.machine(),
+                       'cpus': os.cpu_count(), 'python': platform.python_version(),
+                       'load_average': os.getloadavg()},
+           'paper': PAPER, 'conditions': conditions, 'summary': summary,
+           'sentences': rows, 'out_of_grammar_speech': oog,
+           'out_of_grammar_text_actions': oog_text_actions}
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, 'w', encoding='utf-8') as f:
+        json.dump(out, f, indent=1)
+    print(f'wrote {args.out}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
