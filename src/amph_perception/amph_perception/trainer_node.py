@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import load_model_file, model_to_bytes
+from amph_perception.vision.models import ARCHITECTURES
 from amph_perception.vision.retrain import RetrainEngine, RetrainError
 from amph_perception.vision.ros_convert import store_example
 from amph_perception.vision.versions import ModelVersions
@@ -57,6 +58,10 @@ class TrainerNode(Node):
         threads = param('threads', 1, 'torch threads used for training')
         import torch
         torch.set_num_threads(max(1, int(threads)))
+        if arch not in ARCHITECTURES:
+            self.get_logger().error(f'unknown architecture {arch!r} (known: '
+                                    f'{", ".join(ARCHITECTURES)}); using cnn')
+            arch = 'cnn'
         self.store = DatasetStore(os.path.expanduser(data_dir))
         self.versions = ModelVersions(os.path.expanduser(models_dir))
         self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest)
