@@ -109,18 +109,42 @@ def montage(paths, out_path, columns=4, scale=0.5):
     return out_path
 
 
+def dataset_montage(out_path, per_object=4, seed=0):
+    """Render a few render_dataset images per object (80x60) and tile them, a row each."""
+    import cv2
+    import numpy as np
+
+    from amph_sim.dataset import render_scene, scene_for
+    from amph_sim.objects import OBJECT_NAMES
+    from amph_sim.world import World
+    world = World(collision=False)
+    rows = []
+    try:
+        for name in OBJECT_NAMES:
+            world.load_object(name)
+            rows.append(np.hstack([render_scene(world, scene_for(seed, name, k), 80, 60)
+                                   for k in range(per_object)]))
+    finally:
+        world.close()
+    cv2.imwrite(out_path, np.vstack(rows)[:, :, ::-1])
+    return out_path
+
+
 def main():
     """Run the benchmark and write the JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--trials', type=int, default=20)
     parser.add_argument('--quick', action='store_true', help='2 trials per pair')
+    parser.add_argument('--docs', action='store_true',
+                        help='also write docs/img/sim_grasps.png and docs/img/sim_dataset.png')
     args = parser.parse_args()
     trials = 2 if args.quick else args.trials
     out_dir = os.path.join(TOP, 'out', 'sim')
     os.makedirs(out_dir, exist_ok=True)
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
     machine = dict(processor=platform.processor() or platform.machine(),
-                   cpu_count=os.cpu_count(), python=platform.python_version())
+                   cpu_count=os.cpu_count(), python=platform.python_version(),
+                   load_average_1min=round(os.getloadavg()[0], 2))
     print(f'machine: {machine}')
     tendon, bare = real_time_factor()
     print(f'real-time factor (240 Hz, hand + tendons + mug, headless, 1 core): {tendon:.1f}x'
@@ -135,11 +159,18 @@ def main():
     for r in rows:
         print(f'| {r["object"]} | {r["grasp"]} | {r["held"]}/{r["trials"]} | '
               f'{100 * r["success"]:.0f} % |')
+    machine['load_average_1min_end'] = round(os.getloadavg()[0], 2)
     result = dict(machine=machine, real_time_factor=round(tendon, 2),
                   baseline_bare_pybullet_rtf=round(bare, 2), rtf_goal=20,
                   camera_fps={k: round(v, 1) for k, v in fps.items()},
                   grasp_trials_per_pair=trials, grasp_success=rows, success_goal=0.9,
                   montage=picture)
+    if args.docs:
+        import shutil
+        os.makedirs(os.path.join(TOP, 'docs', 'img'), exist_ok=True)
+        if picture:
+            shutil.copy(picture, os.path.join(TOP, 'docs', 'img', 'sim_grasps.png'))
+        dataset_montage(os.path.join(TOP, 'docs', 'img', 'sim_dataset.png'))
     path = os.path.join(TOP, 'out', 'bench', 'bench_sim.json')
     with open(path, 'w', encoding='utf-8') as f:
         json.dump(result, f, indent=1)
