@@ -136,6 +136,37 @@ def table(rec, nlu, sentences, conditions, label):
     return rows
 
 
+def plot(data, path):
+    """Bar chart of % success / fail-speech per sentence (the paper's Table 1 as a figure)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rows = data['sentences']
+    fig, ax = plt.subplots(figsize=(12, 6))
+    y = np.arange(len(rows))
+    succ = [r['success'] for r in rows]
+    speech = [r['fail_speech'] for r in rows]
+    parse = [r['fail_parse'] for r in rows]
+    ax.barh(y, succ, color='tab:green', label='success')
+    ax.barh(y, speech, left=succ, color='tab:orange', label='fail: speech')
+    ax.barh(y, parse, left=np.add(succ, speech), color='tab:red', label='fail: parse')
+    ax.set_yticks(y, [('* ' if r['set'] == 'trained' else '') + r['sentence'] for r in rows],
+                  fontsize=7)
+    ax.invert_yaxis()
+    ax.axvline(data['paper']['trained_success_mean'], color='k', ls='--', lw=1,
+               label='paper: 80% mean success (trained)')
+    s = data['summary']
+    ax.set_xlabel('% of 10 synthesised utterances (espeak-ng voices/speeds, +/- noise)')
+    ax.set_title(f"Speech + NLU per sentence (* = trained in the paper): trained "
+                 f"{s['trained_success_pct']:.0f}%, untrained {s['untrained_success_pct']:.0f}%"
+                 f" success", fontsize=10)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='3 utterances per sentence')
@@ -229,6 +260,10 @@ def main(argv=None):
     with open(args.out, 'w', encoding='utf-8') as f:
         json.dump(out, f, indent=1)
     print(f'wrote {args.out}')
+    if not args.quick:
+        png = os.path.join(TOP, 'docs', 'img', 'language_table1.png')
+        plot(out, png)
+        print(f'wrote {png}')
     return 0
 
 
