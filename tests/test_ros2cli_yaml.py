@@ -73,6 +73,7 @@ def test_arrays_fixed_bounded_and_uint8_from_lists():
     (HandCommand, {'header': {'stmp': 'now'}}, "'Header' object has no attribute 'stmp'"),
     (HandCommand, {'action': 256}, 'action: .*unsigned integer in \\[0, 255\\]'),
     (HandCommand, {'action': 'FIST'}, "action: no constant 'FIST' in HandCommand"),
+    (HandCommand, {'action': 1.5}, 'action: expected an integer, got 1.5'),
     (HandCommand, {'header': {'stamp': {'sec': 'x'}}}, 'header.stamp.sec: invalid literal'),
     (GraspPrediction, {'posteriors': [1.0, 2.0]}, 'posteriors: expected exactly 6 elements'),
     (GraspModel, {'weights': [1, 300]}, 'weights: '),

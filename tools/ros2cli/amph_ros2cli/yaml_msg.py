@@ -89,6 +89,8 @@ def _convert(msg, field, rosidl_type, value, stamps, where):
         return bool(value)
     if isinstance(field, int) and isinstance(value, str):
         return _constant(msg, value)
+    if isinstance(field, int) and isinstance(value, float) and not value.is_integer():
+        raise ValueError(f'expected an integer, got {value!r}')
     if type(value) is type(field):
         return value
     return type(field)(value)
