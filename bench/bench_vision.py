@@ -196,7 +196,11 @@ def _child(task, arch, payload, queue):
         n = payload['newest']
         t0 = time.perf_counter()
         adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe())
-        out = {'seconds': time.perf_counter() - t0, 'new_examples': n}
+        cold = time.perf_counter() - t0
+        t0 = time.perf_counter()  # the trainer node is a long-running process: warm
+        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe(seed=1))
+        out = {'seconds': time.perf_counter() - t0, 'cold_seconds': cold, 'new_examples': n,
+               'old_examples': int(len(y) - n)}
     peak = _peak_rss_mb()
     out.update(peak_rss_mb=peak, increase_mb=peak - base,
                cpu_s=time.process_time() - cpu0, load_average=os.getloadavg()[0])
@@ -349,7 +353,8 @@ def print_table(result):
         print(f'  {arch:9s} inference {inf["median_ms"]:.2f} ms/frame (p95 {inf["p95_ms"]:.2f}, '
               f'peak {inf["peak_rss_mb"]:.0f} MB) | full retrain {tr["seconds"]:.1f} s '
               f'(CPU {tr["cpu_s"]:.1f} s) on {tr["images"]} images (peak '
-              f'{tr["peak_rss_mb"]:.0f} MB) | adapt {ad["seconds"]:.2f} s (CPU '
+              f'{tr["peak_rss_mb"]:.0f} MB) | adapt {ad["seconds"]:.2f} s warm, '
+              f'{ad["cold_seconds"]:.2f} s cold (CPU '
               f'{ad["cpu_s"]:.2f} s, peak {ad["peak_rss_mb"]:.0f} MB)')
         print(f'  {"":9s} adaptation steps in the experiment: '
               + ', '.join(f'{t:.2f}' for t in result['models'][arch]['adapt_s']) + ' s')
