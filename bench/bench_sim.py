@@ -19,13 +19,13 @@ TOP = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(TOP, 'src', 'amph_sim'))
 
 
-def real_time_factor(seconds=10.0):
+def real_time_factor(seconds=10.0, **world_options):
     """Return (RTF with tendons, RTF of bare pybullet) for the hand closing on the mug."""
     import pybullet as pb
 
     from amph_control.postures import load_postures, MOTOR_NAMES
     from amph_sim.world import World
-    world = World()
+    world = World(**world_options)
     try:
         world.place_object('025_mug')
         world.step(10)
@@ -63,9 +63,11 @@ def camera_fps(sizes=((80, 60), (320, 240)), frames=60):
 
 def grasp_success(trials, out_dir):
     """Run `trials` trials of each paper pair; return rows and write the snapshots."""
+    import cv2
+
     from amph_control.postures import load_postures
     from amph_sim.objects import OBJECTS
-    from amph_sim.snapshot import save_snapshot
+    from amph_sim.snapshot import external_view
     from amph_sim.trial import run_trial
     from amph_sim.world import World
     table = load_postures()
@@ -76,10 +78,18 @@ def grasp_success(trials, out_dir):
             posture = table[spec.grasp]
             start = time.perf_counter()
             path = os.path.join(out_dir, f'grasp_{name}.png')
-            results = [run_trial(world, name, posture.targets, posture.speed, seed,
-                                 snapshot=(lambda w, p=path: save_snapshot(w, p))
-                                 if seed == 0 else None)
-                       for seed in range(trials)]
+            results = []
+            saved = False
+            for seed in range(trials):
+                # Picture the first trial that holds (else the last one).
+                shot = {}
+                keep = None if saved else (lambda w, s=shot: s.update(image=external_view(
+                    w, 320, 240)))
+                results.append(run_trial(world, name, posture.targets, posture.speed, seed,
+                                         snapshot=keep))
+                if shot and (results[-1]['held'] or seed == trials - 1):
+                    cv2.imwrite(path, shot['image'][:, :, ::-1])
+                    saved = True
             held = sum(r['held'] for r in results)
             rows.append(dict(object=name, grasp=spec.grasp, trials=trials, held=held,
                              success=held / trials,
@@ -92,7 +102,7 @@ def grasp_success(trials, out_dir):
     return rows
 
 
-def montage(paths, out_path, columns=4, scale=0.5):
+def montage(paths, out_path, columns=4, scale=0.6):
     """Tile the snapshots (scaled) into one small PNG."""
     import cv2
     import numpy as np
@@ -122,8 +132,8 @@ def dataset_montage(out_path, per_object=4, seed=0):
     try:
         for name in OBJECT_NAMES:
             world.load_object(name)
-            rows.append(np.hstack([render_scene(world, scene_for(seed, name, k), 80, 60)
-                                   for k in range(per_object)]))
+            scenes = [dict(scene_for(seed, name, k), noise=0.0) for k in range(per_object)]
+            rows.append(np.hstack([render_scene(world, scene, 80, 60) for scene in scenes]))
     finally:
         world.close()
     cv2.imwrite(out_path, np.vstack(rows)[:, :, ::-1])
@@ -149,6 +159,9 @@ def main():
     tendon, bare = real_time_factor()
     print(f'real-time factor (240 Hz, hand + tendons + mug, headless, 1 core): {tendon:.1f}x'
           f'   [bare pybullet, same scene: {bare:.1f}x]   goal >= 20x')
+    fast, fast_bare = real_time_factor(solver_iterations=10, hinge_friction=False)
+    print(f'  fast settings (10 solver iterations, no hinge friction; grasps not tuned for '
+          f'them): {fast:.1f}x   [bare pybullet: {fast_bare:.1f}x]')
     fps = camera_fps()
     for size, value in fps.items():
         print(f'palm camera {size}: {value:.0f} fps (TinyRenderer, CPU)')
@@ -162,6 +175,8 @@ def main():
     machine['load_average_1min_end'] = round(os.getloadavg()[0], 2)
     result = dict(machine=machine, real_time_factor=round(tendon, 2),
                   baseline_bare_pybullet_rtf=round(bare, 2), rtf_goal=20,
+                  real_time_factor_fast_settings=round(fast, 2),
+                  baseline_bare_pybullet_rtf_fast_settings=round(fast_bare, 2),
                   camera_fps={k: round(v, 1) for k, v in fps.items()},
                   grasp_trials_per_pair=trials, grasp_success=rows, success_goal=0.9,
                   montage=picture)

@@ -67,10 +67,15 @@ class SimulatorNode(Node):
         initial = str(param('object', '', 'object placed at start-up (YCB name, empty: none)'))
         self.speed = float(param('real_time_factor', 1.0,
                                  'simulated seconds per wall-clock second'))
+        iterations = int(param('solver_iterations', 50,
+                               'pybullet solver iterations (grasps tuned with 50)'))
+        friction = bool(param('hinge_friction', True,
+                              'model the finger hinges\' friction (costs about half the step)'))
         if not (self.rate > 0 and self.width > 0 and self.height > 0 and self.speed > 0):
             raise ValueError('physics_rate_hz, camera size and real_time_factor must be > 0')
         from amph_sim.world import World   # pybullet starts here, after the parameters
-        self.world = World(gui=gui, timestep=1.0 / self.rate)
+        self.world = World(gui=gui, timestep=1.0 / self.rate, solver_iterations=iterations,
+                           hinge_friction=friction)
         self.limits = load_postures().limits
         self._warned = {}
 

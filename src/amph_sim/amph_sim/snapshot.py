@@ -4,8 +4,8 @@ import numpy as np
 import pybullet as pb
 
 
-def external_view(world, width=320, height=240, eye_offset=(0.20, -0.16, 0.10),
-                  look_at=(0.04, 0.0, 0.10)):
+def external_view(world, width=320, height=240, eye_offset=(0.15, -0.13, 0.16),
+                  look_at=(0.05, 0.0, 0.09)):
     """Return an RGB image of the hand seen from `eye_offset` (world, from the look-at point).
 
     look_at is a palm-frame point (default: in front of the palm at the fingers).

@@ -98,14 +98,22 @@ def vhacd(obj_in, obj_out):
 class World:
     """One PyBullet client with the hand, the stand and at most one object."""
 
-    def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True):
+    def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
+                 solver_iterations=50, hinge_friction=True):
+        """Connect pybullet and build the scene.
+
+        solver_iterations and hinge_friction trade fidelity for speed: the grasps were
+        tuned with the defaults (50 iterations; hinge friction as velocity motors, which
+        cost about half the step time); 10 and False run about 4x faster.
+        """
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
         self.collision = collision
         c = self.client
         pb.setTimeStep(self.timestep, physicsClientId=c)
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
-        pb.setPhysicsEngineParameter(numSolverIterations=50, physicsClientId=c)
+        pb.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations),
+                                     physicsClientId=c)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.001),
                                          rgbaColor=(0.55, 0.5, 0.45, 1), physicsClientId=c)
@@ -135,7 +143,7 @@ class World:
         self.model = TendonHand(hand_params)
         # The hinges' Coulomb friction, solved implicitly by the velocity motors (stable at
         # any timestep); the tendon torques are added on top each step.
-        friction = self.model.params.spring.friction
+        friction = self.model.params.spring.friction if hinge_friction else 0.0
         pb.setJointMotorControlArray(self.hand, self._indices, pb.VELOCITY_CONTROL,
                                      targetVelocities=[0.0] * len(self._indices),
                                      forces=[friction] * len(self._indices),
