@@ -47,7 +47,7 @@ class AdaptRecipe:
     seed: int = 0
 
 
-DEFAULT_RECIPE = Recipe('cnn', epochs=30, batch_size=64, lr=4e-3, weight_decay=1e-4,
+DEFAULT_RECIPE = Recipe('cnn', epochs=40, batch_size=64, lr=4e-3, weight_decay=1e-4,
                         augment=True)
 PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_decay=0.0,
                       augment=False)
