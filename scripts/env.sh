@@ -13,6 +13,9 @@ if [ "$(cat "$_amph_top/.venv/.amph-ros-mode" 2>/dev/null)" != system ]; then
   export LD_LIBRARY_PATH="$VIRTUAL_ENV/lib${_amph_libs:+:$_amph_libs}${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
   export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
 fi
+# Fast DDS announces every 0.5 s instead of 3 s, so a new process (a `ros2` command, a test)
+# sees running nodes within ~0.5 s instead of up to 3 s; a few hundred bytes per period.
+export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$_amph_top/tools/ros2cli/fastdds_discovery.xml}
 mkdir -p "$_amph_top/log"
 if [ "${1:-}" != --no-install ] && [ -f "$_amph_top/install/setup.bash" ]; then
   # shellcheck source=/dev/null
