@@ -128,4 +128,8 @@ def test_stop_freezes_the_simulated_motors_and_power_down_disables_them(system):
     assert system.wait(lambda: system.status.state == 'powered_down', timeout=20)
     assert system.wait(lambda: not system.sim.world.model.enabled)
     assert near(system.measured(), [0.0] * 6, 0.15)
+    # From the next physics step on, the disabled drivers output nothing.
+    assert system.wait(lambda: all(d == 0.0 for d in system.sim.world.model.duty.values()),
+                       timeout=1.0)
+    time.sleep(0.3)
     assert all(d == 0.0 for d in system.sim.world.model.duty.values())
