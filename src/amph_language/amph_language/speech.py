@@ -116,7 +116,7 @@ class SpeechRecognizer:
     """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
 
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
-                 garbage=None):
+                 garbage=None, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -125,6 +125,7 @@ class SpeechRecognizer:
         insertion penalty and language weight (tuned on synthesised commands, see
         bench/bench_language.py). garbage: optional list of out-of-grammar filler words that
         compete with the commands, so that other speech is rejected (None = none).
+        Further keyword arguments are pocketsphinx options (beam=1e-60, ...).
         """
         from pocketsphinx import Config, Decoder
         from amph_language.parser import CykParser
@@ -144,7 +145,7 @@ class SpeechRecognizer:
             dict_file = f.name
         try:
             config = Config(hmm=hmm, dict=dict_file, lm=None, loglevel='FATAL',
-                            wip=float(wip), lw=float(lw))
+                            wip=float(wip), lw=float(lw), **options)
             self.decoder = Decoder(config)
         finally:
             os.unlink(dict_file)
