@@ -2,7 +2,8 @@
 # tool (`ros2 run amph_control bringup`, for the PyPI ROS 2 without `ros2 launch`) and the
 # launch file (launch/amph.launch.py, for apt-installed ROS 2), so the two cannot drift.
 #
-# Each node: package, executable, name (the ROS node name), modes it runs in (sim, real),
+# Each node: package, executable, name (the ROS node name, as the node names itself, so the
+# keys of its params file match), modes it runs in (sim, real),
 # params (files in <package>/config/, resolved in the package's share directory) and
 # parameters (inline overrides, optionally per mode), optional: true (only with --gui etc.).
 nodes:
@@ -14,27 +15,33 @@ nodes:
     package: amph_control
     executable: motor_driver
     modes: [real]
-  - name: camera
+  - name: camera_node
+    params: [config/vision.yaml]
     package: amph_perception
     executable: camera_node
     modes: [real]
-  - name: classifier
+  - name: classifier_node
+    params: [config/vision.yaml]
     package: amph_perception
     executable: classifier_node
     modes: [sim, real]
   - name: example_collector
+    params: [config/vision.yaml]
     package: amph_perception
     executable: example_collector
     modes: [sim, real]
   - name: dataset_recorder
+    params: [config/vision.yaml]
     package: amph_perception
     executable: dataset_recorder
     modes: [sim, real]
-  - name: trainer
+  - name: trainer_node
+    params: [config/vision.yaml]
     package: amph_perception
     executable: trainer_node
     modes: [sim, real]
   - name: emg_source
+    params: [config/emg.yaml]
     package: amph_perception
     executable: emg_source
     modes: [sim, real]
@@ -42,6 +49,7 @@ nodes:
       sim: {source: replay}
       real: {source: myo}
   - name: gesture
+    params: [config/emg.yaml]
     package: amph_perception
     executable: gesture_node
     modes: [sim, real]

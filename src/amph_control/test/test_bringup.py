@@ -26,8 +26,8 @@ def load_launch_module():
 def test_sim_plan_has_simulator_and_no_hardware_nodes():
     names = [e.name for e in plan('sim')]
     assert 'simulator' in names
-    assert 'motor_driver' not in names and 'camera' not in names
-    for needed in ('classifier', 'example_collector', 'dataset_recorder', 'trainer',
+    assert 'motor_driver' not in names and 'camera_node' not in names
+    for needed in ('classifier_node', 'example_collector', 'dataset_recorder', 'trainer_node',
                    'emg_source', 'gesture', 'speech', 'nlu', 'hand_controller'):
         assert needed in names
     assert 'gui' not in names
@@ -36,7 +36,7 @@ def test_sim_plan_has_simulator_and_no_hardware_nodes():
 
 def test_real_plan_drives_the_hand_instead_of_the_simulator():
     names = [e.name for e in plan('real')]
-    assert 'motor_driver' in names and 'camera' in names and 'simulator' not in names
+    assert 'motor_driver' in names and 'camera_node' in names and 'simulator' not in names
     emg = next(e for e in plan('real') if e.name == 'emg_source')
     assert emg.parameters == {'source': 'myo'}
     emg_sim = next(e for e in plan('sim') if e.name == 'emg_source')

@@ -40,8 +40,8 @@ PAPER_GRASPS = {
 }
 OBJECTS = tuple(PAPER_GRASPS)
 NEW_OBJECT = '011_banana'
-NODES = ('simulator', 'classifier', 'example_collector', 'dataset_recorder', 'trainer',
-         'gesture', 'speech', 'nlu', 'hand_controller')
+NODES = ('simulator', 'classifier_node', 'example_collector', 'dataset_recorder',
+         'trainer_node', 'gesture', 'speech', 'nlu', 'hand_controller')
 CORRECTION = 'no, perform a tripod grasp'
 
 
@@ -459,12 +459,12 @@ def main(argv=None):
         print('AMPH demo: scripted session in simulation (headless)')
         six_dir, model = prepare(cache, args.per_object, args.seed, timeline)
         overrides = {
-            'trainer': {'dataset_dir': os.path.join(run_dir, 'trainer', 'dataset'),
+            'trainer_node': {'dataset_dir': os.path.join(run_dir, 'trainer', 'dataset'),
                         'models_dir': os.path.join(run_dir, 'trainer', 'models'),
                         'initial_model': model},
             'dataset_recorder': {'dataset_dir': os.path.join(run_dir, 'dataset')},
         }
-        shutil.copytree(six_dir, overrides['trainer']['dataset_dir'])
+        shutil.copytree(six_dir, overrides['trainer_node']['dataset_dir'])
         entries = plan('sim', only=set(NODES), overrides=overrides)
         sup = Supervisor(entries, out=log, argv_for=command_line)
         sup.start_all()
