@@ -460,8 +460,8 @@ def main(argv=None):
         six_dir, model = prepare(cache, args.per_object, args.seed, timeline)
         overrides = {
             'trainer_node': {'dataset_dir': os.path.join(run_dir, 'trainer', 'dataset'),
-                        'models_dir': os.path.join(run_dir, 'trainer', 'models'),
-                        'initial_model': model},
+                             'models_dir': os.path.join(run_dir, 'trainer', 'models'),
+                             'initial_model': model},
             'dataset_recorder': {'dataset_dir': os.path.join(run_dir, 'dataset')},
         }
         shutil.copytree(six_dir, overrides['trainer_node']['dataset_dir'])
