@@ -95,6 +95,7 @@ class SimulatorNode(Node):
                                  QoSProfile(depth=10))
         self.create_service(PlaceObject, '/sim/place_object', self._on_place)
         self.create_service(Trigger, '/sim/reset', self._on_reset)
+        self.create_service(Trigger, '/sim/check_hold', self._on_check_hold)
 
         self._start_wall = time.monotonic()
         self._start_sim = self.world.sim_time
@@ -166,6 +167,14 @@ class SimulatorNode(Node):
             self.world.place_object(name)
         response.success, response.message = True, 'hand opened' + (
             f', {name} back at its nominal pose' if name else '')
+        return response
+
+    def _on_check_hold(self, request, response):
+        del request
+        from amph_sim.trial import check_hold
+        response.success, response.message = check_hold(self.world)
+        self._start_wall = time.monotonic()      # the check ran physics itself
+        self._start_sim = self.world.sim_time
         return response
 
     # ---------------------------------------------------------- outputs

@@ -54,6 +54,35 @@ def ramp_to(world, targets, speed, settle_s=0.8, timeout_s=3.0, on_step=None):
             break
 
 
+def lift_hand(world, start, height, seconds=1.0):
+    """Move the hand smoothly from `start` by `height` (m, up) in `seconds`; return the end."""
+    steps = max(1, int(seconds / world.timestep))
+    for i in range(1, steps + 1):
+        f = 0.5 - 0.5 * math.cos(math.pi * i / steps)
+        world.move_hand(start + (0, 0, height * f))
+        world.step()
+    return np.array(world.hand_position)
+
+
+def check_hold(world, hold_s=0.5):
+    """Lift the hand as it is, hold, judge, and lower it back; return (held, message).
+
+    The live simulator's version of a trial's test: the object counts as held when it moved
+    less than HELD_TOLERANCE_M relative to the palm while lifted LIFT_M off its stand.
+    """
+    if world.object_position() is None:
+        return False, 'no object in front of the palm'
+    before = _palm_relative(world)
+    start = np.array(world.hand_position)
+    lifted = lift_hand(world, start, LIFT_M)
+    world.step(int(hold_s / world.timestep))
+    moved = float(np.linalg.norm(_palm_relative(world) - before))
+    lift_hand(world, lifted, -LIFT_M)
+    held = moved < HELD_TOLERANCE_M
+    return held, (f'{"held" if held else "dropped"}: moved {moved * 100:.1f} cm relative to '
+                  f'the palm while lifted {LIFT_M * 100:.0f} cm')
+
+
 def run_trial(world, name, targets, speed, seed, snapshot=None):
     """Run one trial of grasp `targets` on object `name`; return a result dict.
 
@@ -71,12 +100,7 @@ def run_trial(world, name, targets, speed, seed, snapshot=None):
     closed = _palm_relative(world)        # the grasp as it sits when the hand has closed
     start = np.array(world.hand_position)
     dt = world.timestep
-    steps = int(1.0 / dt)
-    for i in range(1, steps + 1):
-        f = 0.5 - 0.5 * math.cos(math.pi * i / steps)
-        world.move_hand(start + (0, 0, LIFT_M * f))
-        world.step()
-    lifted = np.array(world.hand_position)
+    lifted = lift_hand(world, start, LIFT_M)
     if snapshot:
         world.step(int(0.3 / dt))
         snapshot(world)

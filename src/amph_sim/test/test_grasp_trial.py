@@ -44,3 +44,26 @@ def test_bad_input_exits_2_with_one_line(capsys):
                  ('--object', '062_dice', '--grasp', 'pinch', '--trials', '0')):
         code, _, err = run(capsys, *argv)
         assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_check_hold_tells_a_held_mug_from_an_open_hand():
+    from amph_control.postures import load_postures, MOTOR_NAMES
+    from amph_sim.trial import check_hold, ramp_to
+    from amph_sim.world import World
+    world = World()
+    try:
+        posture = load_postures()['cylindrical']
+        world.reset_hand()
+        ramp_to(world, dict(world.model.setpoints, thumb_rotation=posture.targets[-1]),
+                posture.speed, settle_s=0.2)
+        world.place_object('025_mug', randomize=True, seed=3)
+        world.step(24)
+        ramp_to(world, dict(zip(MOTOR_NAMES, posture.targets)), posture.speed)
+        held, message = check_hold(world)
+        assert held, message
+        ramp_to(world, dict.fromkeys(MOTOR_NAMES, 0.0), 12.0)
+        world.place_object('025_mug', randomize=True, seed=3)
+        held, message = check_hold(world)
+        assert not held and message.startswith('dropped'), message
+    finally:
+        world.close()

@@ -47,6 +47,7 @@ class Probe(Node):
                                  latched)
         self.place = self.create_client(PlaceObject, '/sim/place_object')
         self.reset = self.create_client(Trigger, '/sim/reset')
+        self.check_hold = self.create_client(Trigger, '/sim/check_hold')
 
     def setpoints(self, **targets):
         self.pub_set.publish(JointState(name=list(targets), position=list(targets.values())))
@@ -169,3 +170,18 @@ def test_stop_freezes_at_once_and_status_disables(ros):
     assert all(d == 0.0 for d in probe.motors.effort)
     probe.pub_status.publish(HandStatus(state='open', motors_enabled=True))
     assert wait_for(lambda: abs(probe.motor('middle_flex')) < 0.05, 15)
+
+
+def test_check_hold_judges_the_live_hand(ros):
+    sim, probe = ros
+    res = call(probe.place, PlaceObject.Request(object_name=''))
+    assert res.success
+    res = call(probe.check_hold, Trigger.Request())
+    assert not res.success and 'no object' in res.message
+    res = call(probe.place, PlaceObject.Request(object_name='025_mug'))
+    assert res.success
+    start = sim.world.hand_position
+    res = call(probe.check_hold, Trigger.Request(), timeout=30.0)
+    # An open hand lifts away from the mug, which stays on its stand: dropped.
+    assert not res.success and res.message.startswith('dropped')
+    assert math.dist(sim.world.hand_position, start) < 1e-3, 'the hand is lowered back'
