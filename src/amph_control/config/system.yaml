@@ -57,6 +57,9 @@ nodes:
     package: amph_language
     executable: speech_node
     modes: [sim, real]
+    parameters:
+      sim: {source: topic}          # audio from /speech/audio (tests, the demo, another machine)
+      real: {source: microphone}
   - name: nlu
     package: amph_language
     executable: nlu_node
