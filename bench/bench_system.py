@@ -455,7 +455,39 @@ def growth(series):
     return statistics.fmean(vals[-k:]) - statistics.fmean(vals[:k])
 
 
-def soak(minutes, log_path):
+def camera_publisher(fps, width=320, height=240):
+    """Synthetic palm camera: rgb8 frames stamped at publication, at `fps`, until SIGINT."""
+    import numpy as np
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+    rclpy.init()
+    node = Node('synthetic_camera')
+    pub = node.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data)
+    frames = [np.random.default_rng(i).integers(0, 255, (height, width, 3), np.uint8)
+              .tobytes() for i in range(4)]
+    count = [0]
+
+    def tick():
+        msg = Image(height=height, width=width, encoding='rgb8', step=3 * width)
+        msg.header.stamp = node.get_clock().now().to_msg()
+        msg.header.frame_id = 'palm_camera'
+        msg.data = frames[count[0] % len(frames)]
+        count[0] += 1
+        pub.publish(msg)
+    node.create_timer(1.0 / fps, tick)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def soak(minutes, log_path, settle_s=15.0):
     """Nodes as processes (Supervisor); probe in this process; RSS and latency over time."""
     import rclpy
     from rclpy.context import Context
@@ -466,24 +498,35 @@ def soak(minutes, log_path):
     from std_msgs.msg import String
 
     from amph_common.testing import isolate_ros_domain
-    from amph_control.bringup import Supervisor
-    from amph_control.system_plan import plan
-    from amph_msgs.msg import EmgSamples, HandCommand
+    from amph_control.bringup import command_line, Supervisor
+    from amph_control.system_plan import NodeEntry, plan
+    from amph_msgs.msg import EmgSamples, GraspExample, HandCommand
 
     isolate_ros_domain()                 # the children inherit ROS_DOMAIN_ID / localhost
-    names = ['simulator', 'emg_source', 'gesture', 'nlu', 'hand_controller']
+    names = ['simulator', 'example_collector', 'emg_source', 'gesture', 'nlu',
+             'hand_controller']
+    # the simulator's own camera renders ~7 fps on this loaded 2-core machine: physics
+    # only, and a synthetic 30 fps camera process instead
     entries = plan('sim', only=names, overrides={
-        'simulator': {'camera_fps': 30.0},
+        'simulator': {'camera_fps': 0.0},
         'emg_source': {'source': 'replay', 'loop': True,
                        'script': 'rest:2,fist:1.5,rest:2,spread:1.5'}})
+    entries.append(NodeEntry('synthetic_camera', 'bench', 'bench_system.py'))
+    names.append('synthetic_camera')
+
+    def argv_for(entry):
+        if entry.name == 'synthetic_camera':
+            return [sys.executable, os.path.abspath(__file__), '--camera-publisher', '30']
+        return command_line(entry)
     os.makedirs(os.path.dirname(log_path), exist_ok=True)
     log = open(log_path, 'w', encoding='utf-8')
-    sup = Supervisor(entries, out=log)
+    sup = Supervisor(entries, out=log, argv_for=argv_for)
     context = Context()
     rclpy.init(context=context)
     probe = Node('bench_system_soak', context=context)
     lock = threading.Lock()
-    ev = {'setpoints': [], 'camera_age': [], 'emg_age': [], 'frames': 0, 'chunks': 0}
+    ev = {'setpoints': [], 'camera_age': [], 'emg_age': [], 'frames': 0, 'chunks': 0,
+          'examples': 0}
 
     def now_s():
         return time.time()
@@ -509,7 +552,12 @@ def soak(minutes, log_path):
             n = len(msg.data) // max(int(msg.channel_count), 1)
             ev['emg_age'].append((t, t - stamp_s(msg) - (n - 1) / msg.sample_rate_hz))
             ev['chunks'] += 1
+
+    def on_example(msg):
+        with lock:
+            ev['examples'] += 1
     qos = QoSProfile(depth=10)
+    probe.create_subscription(GraspExample, '/grasp/example', on_example, qos)
     probe.create_subscription(JointState, '/hand/setpoints', on_setpoints,
                               qos_profile_sensor_data)
     probe.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data)
@@ -590,16 +638,20 @@ def soak(minutes, log_path):
         rclpy.try_shutdown(context=context)
         log.close()
     out = {'minutes': minutes, 'warm_up_s': round(warm, 1), 'nodes': names,
-           'exit_codes': codes, 'samples': samples,
+           'exit_codes': codes, 'samples': samples, 'examples_published': ev['examples'],
+           'growth_from_s': round(warm + settle_s, 1),
            'commands_sent': i, 'commands_with_setpoint_response': len(cmd_lat),
            'command_latency': summary([lat for _, lat, _ in cmd_lat]), 'growth': {}}
+    steady = [s for s in samples if s['t_s'] >= warm + settle_s] or samples
+    out['rss_kb_first_last'] = {n: [steady[0]['rss_kb'].get(n), steady[-1]['rss_kb'].get(n)]
+                                for n in names} if steady else {}
     for n in names:
-        series = [s['rss_kb'].get(n) for s in samples]
+        series = [s['rss_kb'].get(n) for s in steady]
         g = growth(series)
         out['growth'][f'rss_{n}_kb'] = None if g is None else round(g, 1)
     for key in ('camera_age_median_ms', 'emg_age_median_ms', 'command_latency_median_ms',
                 'camera_fps'):
-        g = growth([s[key] for s in samples])
+        g = growth([s[key] for s in steady])
         out['growth'][key] = None if g is None else round(g, 2)
     return out
 
@@ -652,9 +704,10 @@ def main(argv=None):
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'system.json'))
     parser.add_argument('--plot', default='',
                         help='draw the soak to this PNG (docs/img/system_soak.png)')
+    parser.add_argument('--camera-publisher', type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    import torch
-    torch.set_num_threads(1)
+    if args.camera_publisher:
+        return camera_publisher(args.camera_publisher)
     report = {'machine': machine(),
               'goals_ms': {'emg_onset_to_setpoints_median': 100.0,
                            'emg_after_window_median': 10.0,
@@ -710,6 +763,10 @@ def main(argv=None):
           f"{emg['skipped_hand_still_moving']} skipped (hand still moving)")
     if 'soak' in report:
         s = report['soak']
+        last = s['samples'][-1] if s['samples'] else {}
+        print(f"soak: camera {last.get('camera_fps')} fps, EMG {last.get('emg_chunks_per_s')} "
+              f"chunks/s (x5 samples), examples published {s['examples_published']}")
+        print('RSS kB (first, last after settling):', s['rss_kb_first_last'])
         print(f"soak {s['minutes']} min: {s['commands_sent']} commands, "
               f"command->setpoints {fmt(s['command_latency'])}")
         print('growth (last third - first third):',
