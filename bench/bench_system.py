@@ -487,7 +487,15 @@ def camera_publisher(fps, width=320, height=240):
     return 0
 
 
-def soak(minutes, log_path, settle_s=15.0):
+def stored_examples(folder):
+    """Paths of the PNGs the dataset recorder stored under folder."""
+    out = set()
+    for root, _, files in os.walk(folder):
+        out.update(os.path.join(root, f) for f in files if f.endswith('.png'))
+    return out
+
+
+def soak(minutes, log_path, settle_s=15.0, kill=''):
     """Nodes as processes (Supervisor); probe in this process; RSS and latency over time."""
     import rclpy
     from rclpy.context import Context
@@ -503,12 +511,21 @@ def soak(minutes, log_path, settle_s=15.0):
     from amph_msgs.msg import EmgSamples, GraspExample, HandCommand
 
     isolate_ros_domain()                 # the children inherit ROS_DOMAIN_ID / localhost
-    names = ['simulator', 'example_collector', 'emg_source', 'gesture', 'nlu',
-             'hand_controller']
+    names = ['simulator', 'example_collector', 'dataset_recorder', 'emg_source', 'gesture',
+             'nlu', 'hand_controller']
+    dataset = os.path.join(os.path.dirname(log_path), 'system_soak_dataset')
+    if os.path.isdir(dataset):
+        import shutil
+        shutil.rmtree(dataset)
+    victims = [v.strip() for v in kill.split(',') if v.strip()]
+    unknown = [v for v in victims if v not in names]
+    if unknown:
+        raise ValueError(f'--kill: unknown node(s) {unknown}; choose from {names}')
     # the simulator's own camera renders ~7 fps on this loaded 2-core machine: physics
     # only, and a synthetic 30 fps camera process instead
     entries = plan('sim', only=names, overrides={
         'simulator': {'camera_fps': 0.0},
+        'dataset_recorder': {'dataset_dir': dataset},
         'emg_source': {'source': 'replay', 'loop': True,
                        'script': 'rest:2,fist:1.5,rest:2,spread:1.5'}})
     entries.append(NodeEntry('synthetic_camera', 'bench', 'bench_system.py'))
@@ -526,7 +543,7 @@ def soak(minutes, log_path, settle_s=15.0):
     probe = Node('bench_system_soak', context=context)
     lock = threading.Lock()
     ev = {'setpoints': [], 'camera_age': [], 'emg_age': [], 'frames': 0, 'chunks': 0,
-          'examples': 0}
+          'examples': 0, 'commands': []}
 
     def now_s():
         return time.time()
@@ -556,7 +573,12 @@ def soak(minutes, log_path, settle_s=15.0):
     def on_example(msg):
         with lock:
             ev['examples'] += 1
+
+    def on_command(msg):
+        with lock:
+            ev['commands'].append((now_s(), int(msg.action), msg.source))
     qos = QoSProfile(depth=10)
+    probe.create_subscription(HandCommand, '/hand/command', on_command, qos)
     probe.create_subscription(GraspExample, '/grasp/example', on_example, qos)
     probe.create_subscription(JointState, '/hand/setpoints', on_setpoints,
                               qos_profile_sensor_data)
@@ -586,7 +608,15 @@ def soak(minutes, log_path, settle_s=15.0):
                  ('text', SENTENCES[1])]
         i = 0
         next_sample = time.monotonic()
+        kill_at = [time.monotonic() + minutes * 60.0 * (k + 1) / (len(victims) + 1)
+                   for k in range(len(victims))]
+        kills = []
         while time.monotonic() < end:
+            if victims and len(kills) < len(victims) and time.monotonic() >= kill_at[
+                    len(kills)]:
+                kills.append(kill_and_restart(sup, victims[len(kills)], probe, ev, lock,
+                                              dataset, t_start, cmd_pub))
+                continue
             kind, what = cycle[i % len(cycle)]
             i += 1
             with lock:
@@ -639,7 +669,8 @@ def soak(minutes, log_path, settle_s=15.0):
         log.close()
     out = {'minutes': minutes, 'warm_up_s': round(warm, 1), 'nodes': names,
            'exit_codes': codes, 'samples': samples, 'examples_published': ev['examples'],
-           'growth_from_s': round(warm + settle_s, 1),
+           'growth_from_s': round(warm + settle_s, 1), 'kills': kills,
+           'examples_stored': len(stored_examples(dataset)),
            'commands_sent': i, 'commands_with_setpoint_response': len(cmd_lat),
            'command_latency': summary([lat for _, lat, _ in cmd_lat]), 'growth': {}}
     steady = [s for s in samples if s['t_s'] >= warm + settle_s] or samples
@@ -647,12 +678,60 @@ def soak(minutes, log_path, settle_s=15.0):
                                 for n in names} if steady else {}
     for n in names:
         series = [s['rss_kb'].get(n) for s in steady]
-        g = growth(series)
+        g = None if n in victims else growth(series)      # a restarted process starts anew
         out['growth'][f'rss_{n}_kb'] = None if g is None else round(g, 1)
     for key in ('camera_age_median_ms', 'emg_age_median_ms', 'command_latency_median_ms',
                 'camera_fps'):
         g = growth([s[key] for s in steady])
         out['growth'][key] = None if g is None else round(g, 2)
+    return out
+
+
+def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, quiet_s=3.0):
+    """SIGKILL one node, restart it after 2 s; the others live, no stale move, no loss.
+
+    The hand controller is killed 0.1 s into a grasp the bench commanded: its restarted
+    process must not resume that (stale) grasp, i.e. no setpoint may rise before the next
+    command it receives (EMG commands keep coming from the replayed stream).
+    """
+    import signal
+    from amph_msgs.msg import HandCommand
+    before = stored_examples(dataset)
+    others = [n for n in sup.procs if n != name]
+    if name == 'hand_controller':
+        cmd_pub.publish(HandCommand(action=HandCommand.GRASP, grasp='cylindrical',
+                                    source='bench'))
+        time.sleep(0.1)
+    t_kill = time.time()
+    os.killpg(sup.procs[name].pid, signal.SIGKILL)
+    alive_during = True
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        alive_during &= all(sup.procs[n].poll() is None for n in others)
+        time.sleep(0.1)
+    code = sup.procs[name].poll()
+    sup.start(name)
+    t_restart = time.time()
+    time.sleep(quiet_s)
+    with lock:
+        after_restart = [(t, p) for t, p in ev['setpoints'] if t >= t_restart]
+        commands = [(t, a, src) for t, a, src in ev['commands'] if t >= t_kill]
+    out = {'node': name, 'killed_at_s': round(t_kill - t_start, 1), 'exit_code': code,
+           'others_alive_while_down': alive_during,
+           'others_alive_after': all(sup.procs[n].poll() is None for n in others),
+           'commands_seen_since_kill': [(round(t - t_start, 2), a, src)
+                                        for t, a, src in commands]}
+    if name == 'hand_controller':
+        first_cmd = min([t for t, _, _ in commands if t >= t_restart] or [float('inf')])
+        fresh = [p for t, p in after_restart if t < first_cmd]
+        out['first_setpoints_after_restart_s'] = (
+            round(after_restart[0][0] - t_restart, 2) if after_restart else None)
+        out['setpoints_before_next_command'] = len(fresh)
+        out['rose_before_next_command (stale move)'] = any(
+            b[j] > a[j] + 1e-9 for a, b in zip(fresh, fresh[1:]) for j in range(len(a)))
+    after = stored_examples(dataset)
+    out['examples_stored_before'] = len(before)
+    out['examples_lost'] = len(before - after)
     return out
 
 
@@ -691,6 +770,48 @@ def fmt(s):
     return f"{s['median_ms']:10.2f} {s['p95_ms']:9.2f} {s['max_ms']:9.2f} {s['n']:>4d}"
 
 
+def latencies(mode, args):
+    """The three paths and the baseline, with the nodes as processes or in this process."""
+    out = {'nodes': mode}
+    system = System(mode, log=os.path.join(TOP, 'out', 'bench', 'system_nodes.log'))
+    try:
+        if not system.ready():
+            raise RuntimeError('the nodes did not come up')
+        time.sleep(0.5)
+        out['baseline_string_hop'] = baseline_hop(system, args.trials)
+        out['sentence_to_setpoints'] = sentence_latency(system, args.trials)
+        out['stop_to_frozen_setpoints'] = stop_latency(system, args.trials)
+        system.open_and_settle()
+        out['emg_onset_to_setpoints'] = emg_latency(system, args.pairs)
+        out['baseline_string_hop_after'] = baseline_hop(system, args.trials)
+        out['rss_kb'] = {n: rss_kb(pid) for n, pid in system.pids().items()}
+    finally:
+        out['exit_codes'] = system.close()
+    return out
+
+
+def print_latencies(lat):
+    print(f"latencies: nodes {'as processes' if lat['nodes'] == 'processes' else 'in-process'}")
+    print(f"{'path':46s} {'median ms':>10s} {'p95 ms':>9s} {'max ms':>9s} {'n':>4s}")
+    emg = lat['emg_onset_to_setpoints']
+    rows = [('baseline: one String hop', lat['baseline_string_hop']),
+            ('EMG onset -> changed setpoints (goal 100)', emg['total']),
+            ('  onset -> deciding window end', emg['window']),
+            ('  window end -> setpoints (goal 10)', emg['after_window']),
+            ('    window end -> its chunk received', emg['chunk_received']),
+            ('    chunk -> /emg/gesture received', emg['chunk_to_gesture']),
+            ('    /hand/command -> setpoints received', emg['command_to_setpoints']),
+            ('  onset -> /emg/gesture received', emg['gesture_received']),
+            ('  onset -> /hand/command received', emg['command_received']),
+            ('sentence -> changed setpoints (goal 20)', lat['sentence_to_setpoints']),
+            ('STOP -> frozen setpoints (goal 20)', lat['stop_to_frozen_setpoints']),
+            ('baseline again, after', lat['baseline_string_hop_after'])]
+    for name, s in rows:
+        print(f'{name:46s} {fmt(s)}')
+    print(f"EMG: {emg['onsets']} onsets, {emg['missed']} missed, "
+          f"{emg['skipped_hand_still_moving']} skipped (hand still moving)")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--pairs', type=int, default=10,
@@ -701,6 +822,10 @@ def main(argv=None):
     parser.add_argument('--mode', choices=('processes', 'inprocess'), default='processes',
                         help='latencies with the nodes as processes (bringup.Supervisor, '
                         'the real path) or in this process')
+    parser.add_argument('--also-inprocess', action='store_true',
+                        help='measure the latencies in-process too, for comparison')
+    parser.add_argument('--kill', default='',
+                        help='soak: SIGKILL this node half-way and restart it 2 s later')
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'system.json'))
     parser.add_argument('--plot', default='',
                         help='draw the soak to this PNG (docs/img/system_soak.png)')
@@ -717,50 +842,23 @@ def main(argv=None):
                      '(processes) or in this process with one executor thread each '
                      '(inprocess); the probe runs in this process; soak: processes'}
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
-    system = System(args.mode, log=os.path.join(TOP, 'out', 'bench', 'system_nodes.log'))
-    try:
-        if not system.ready():
-            print('the nodes did not come up', file=sys.stderr)
-            return 1
-        time.sleep(0.5)
-        report['baseline_string_hop'] = baseline_hop(system, args.trials)
-        report['sentence_to_setpoints'] = sentence_latency(system, args.trials)
-        report['stop_to_frozen_setpoints'] = stop_latency(system, args.trials)
-        system.open_and_settle()
-        report['emg_onset_to_setpoints'] = emg_latency(system, args.pairs)
-        report['baseline_string_hop_after'] = baseline_hop(system, args.trials)
-        report['rss_kb'] = {n: rss_kb(pid) for n, pid in system.pids().items()}
-    finally:
-        report['exit_codes'] = system.close()
+    report['latencies'] = latencies(args.mode, args)
+    if args.also_inprocess and args.mode != 'inprocess':
+        report['latencies_inprocess'] = latencies('inprocess', args)
     report['machine']['load_average_after_latencies'] = [
         round(v, 2) for v in os.getloadavg()]
     if not args.no_soak and args.minutes > 0:
         report['soak'] = soak(args.minutes, os.path.join(TOP, 'out', 'bench',
-                                                         'system_soak.log'))
+                                                         'system_soak.log'), kill=args.kill)
         if args.plot:
             plot_soak(report['soak'], args.plot)
 
     m = report['machine']
-    print(f"latencies: nodes {'as processes' if args.mode == 'processes' else 'in-process'}")
+    m = report['machine']
     print(f"machine: {m['processor']}, {m['cpus']} CPUs, load {m['load_average_1_5_15']}")
-    print(f"{'path':46s} {'median ms':>10s} {'p95 ms':>9s} {'max ms':>9s} {'n':>4s}")
-    emg = report['emg_onset_to_setpoints']
-    rows = [('baseline: one String hop', report['baseline_string_hop']),
-            ('EMG onset -> changed setpoints (goal 100)', emg['total']),
-            ('  onset -> deciding window end', emg['window']),
-            ('  window end -> setpoints (goal 10)', emg['after_window']),
-            ('    window end -> its chunk received', emg['chunk_received']),
-            ('    chunk -> /emg/gesture received', emg['chunk_to_gesture']),
-            ('    /hand/command -> setpoints received', emg['command_to_setpoints']),
-            ('  onset -> /emg/gesture received', emg['gesture_received']),
-            ('  onset -> /hand/command received', emg['command_received']),
-            ('sentence -> changed setpoints (goal 20)', report['sentence_to_setpoints']),
-            ('STOP -> frozen setpoints (goal 20)', report['stop_to_frozen_setpoints']),
-            ('baseline again, after', report['baseline_string_hop_after'])]
-    for name, s in rows:
-        print(f'{name:46s} {fmt(s)}')
-    print(f"EMG: {emg['onsets']} onsets, {emg['missed']} missed, "
-          f"{emg['skipped_hand_still_moving']} skipped (hand still moving)")
+    print_latencies(report['latencies'])
+    if 'latencies_inprocess' in report:
+        print_latencies(report['latencies_inprocess'])
     if 'soak' in report:
         s = report['soak']
         last = s['samples'][-1] if s['samples'] else {}
@@ -772,6 +870,10 @@ def main(argv=None):
         print('growth (last third - first third):',
               {k: v for k, v in s['growth'].items()})
         print('exit codes:', s['exit_codes'])
+        print(f"examples: {s['examples_published']} published, {s['examples_stored']} stored")
+        for k in s['kills']:
+            print('kill/restart:', {key: v for key, v in k.items()
+                                    if key != 'commands_seen_since_kill'})
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, 'w', encoding='utf-8') as stream:
         json.dump(report, stream, indent=2)
