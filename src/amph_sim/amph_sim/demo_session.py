@@ -12,10 +12,11 @@
    default and a fist or spread segment when the script says so.
 3. For each object: place it; EMG fist closes; the classifier's grasp is executed; the
    simulator judges whether the object is held (stand removed); EMG spread opens.
-4. On the banana: a spoken correction synthesised by espeak-ng ("hand, no, perform a
-   tripod grasp") is heard by the speech node, understood by the NLU node, executed, and
-   labels the pre-grasp image; the trainer adapts; the classifier hot-swaps the model; the
-   next close on the banana uses the new model.
+4. On the banana (or, when the first model already grasps it as the wearer wants, on the
+   first object it got wrong): a spoken correction synthesised by espeak-ng ("hand, no,
+   perform a tripod grasp") is heard by the speech node, understood by the NLU node,
+   executed, and labels the pre-grasp image; the trainer adapts; the classifier hot-swaps
+   the model; the next close on that object uses the new model.
 5. Prints the timeline and a summary table; writes report.json, report.md and PNG
    snapshots of the palm camera to --out.
 """
@@ -42,7 +43,8 @@ OBJECTS = tuple(PAPER_GRASPS)
 NEW_OBJECT = '011_banana'
 NODES = ('simulator', 'classifier_node', 'example_collector', 'dataset_recorder',
          'trainer_node', 'gesture', 'speech', 'nlu', 'hand_controller')
-CORRECTION = 'no, perform a tripod grasp'
+CORRECTION = 'no, perform a {grasp} grasp'
+SETTLE_S = 1.0   # let the fingers settle on the object before the hold is judged
 
 
 class DemoError(RuntimeError):
@@ -363,6 +365,7 @@ def session(drv, timeline, out_dir, seed):
         drv.place(name, seed + k)
         timeline.log(name, 'placed in front of the palm')
         pred, status = close_and_judge(drv, timeline, name, PAPER_GRASPS[name])
+        time.sleep(SETTLE_S)
         held, why = drv.check_hold()
         timeline.log(name, f'{"HELD" if held else "DROPPED"} ({why})')
         snap = drv.snapshot(os.path.join(out_dir, f'{k}_{name}.png'))
@@ -371,25 +374,29 @@ def session(drv, timeline, out_dir, seed):
                      'model': pred.model_version, 'snapshot': snap})
         open_hand(drv, timeline, name)
 
-    # The banana, again: correct the grasp by voice, adapt, and close once more.
-    name = NEW_OBJECT
-    drv.place(name, seed + 100)
-    timeline.log(name, 'placed again for the correction')
-    pred, status = close_and_judge(drv, timeline, name, 'tripod')
+    # Correct by voice the first object whose grasp was not the wearer's (the new object,
+    # the banana, when it was wrong), adapt, and close on it once more.
+    wrong = [r['object'] for r in rows if r['executed'] != r['desired']]
+    name = NEW_OBJECT if NEW_OBJECT in wrong or not wrong else wrong[0]
+    want = PAPER_GRASPS[name]
+    sentence = CORRECTION.format(grasp=want)
+    drv.place(name, seed + OBJECTS.index(name))
+    timeline.log(name, f'placed again for the correction (wearer wants {want})')
+    pred, status = close_and_judge(drv, timeline, name, want)
     before = drv.model_version
     n_results = len(drv.results)
-    secs = drv.say('hand ' + CORRECTION)
-    timeline.log('speech', f'spoken (espeak-ng, {secs:.1f} s): "hand, {CORRECTION}"')
+    secs = drv.say('hand ' + sentence)
+    timeline.log('speech', f'spoken (espeak-ng, {secs:.1f} s): "hand, {sentence}"')
     result = drv.wait_for(lambda: len(drv.results) > n_results and drv.results[-1], 30.0,
                           'the NLU result of the spoken correction')
     timeline.log('nlu', f'heard "{result.text}" -> action={result.action or "-"} '
                  f'grasp={result.grasp or "-"} failure={result.failure or "-"}')
-    if result.action != 'grasp' or result.grasp != 'tripod':
-        raise DemoError(f'the correction was not understood as a tripod grasp: '
+    if result.action != 'grasp' or result.grasp != want:
+        raise DemoError(f'the correction was not understood as a {want} grasp: '
                         f'{result.failure_reason or result.action}')
-    drv.wait_for(lambda: drv.status and drv.status.active_grasp == 'tripod', 10.0,
-                 'the tripod grasp to execute')
-    timeline.log(name, 'hand: tripod grasp executed (override); the pre-grasp image labelled')
+    drv.wait_for(lambda: drv.status and drv.status.active_grasp == want, 10.0,
+                 f'the {want} grasp to execute')
+    timeline.log(name, f'hand: {want} grasp executed (override); the pre-grasp image labelled')
     time.sleep(0.5)  # let the example reach the trainer's store
     res = drv.call(drv.retrain_client, drv.Retrain.Request(mode=1, newest=0), 120.0,
                    'retraining')
@@ -404,15 +411,17 @@ def session(drv, timeline, out_dir, seed):
     drv.wait_for(lambda: drv.prediction and drv.prediction[0] > t_model
                  and drv.prediction[1].model_version == drv.model_version, 10.0,
                  'a prediction of the new model')
-    pred2, status2 = close_and_judge(drv, timeline, name, 'tripod')
+    pred2, status2 = close_and_judge(drv, timeline, name, want)
+    time.sleep(SETTLE_S)
     held2, why2 = drv.check_hold()
     timeline.log(name, f'{"HELD" if held2 else "DROPPED"} ({why2})')
     snap = drv.snapshot(os.path.join(out_dir, f'{len(OBJECTS)}_{name}_adapted.png'))
-    rows.append({'object': name + ' (adapted)', 'desired': 'tripod', 'predicted': pred2.grasp,
+    rows.append({'object': name + ' (adapted)', 'desired': want, 'predicted': pred2.grasp,
                  'executed': status2.active_grasp, 'held': held2,
                  'model': pred2.model_version, 'snapshot': snap})
     open_hand(drv, timeline, name)
-    adaptation = {'before': {'model': pred.model_version, 'grasp': pred.grasp},
+    adaptation = {'object': name, 'wanted': want,
+                  'before': {'model': pred.model_version, 'grasp': pred.grasp},
                   'after': {'model': pred2.model_version, 'grasp': pred2.grasp},
                   'correction': result.text, 'uses_new_model': pred2.model_version != before,
                   'retrain_s': res.duration_s}
@@ -489,8 +498,9 @@ def main(argv=None):
     if report['ok']:
         table = summary_table(report['rows'])
         a = report['adaptation']
-        verdict = (f'adaptation: banana {a["before"]["grasp"]} ({a["before"]["model"]}) -> '
-                   f'{a["after"]["grasp"]} ({a["after"]["model"]}) after "{a["correction"]}"')
+        verdict = (f'adaptation: {a["object"]} {a["before"]["grasp"]} ({a["before"]["model"]}) '
+                   f'-> {a["after"]["grasp"]} ({a["after"]["model"]}) after "{a["correction"]}"'
+                   f' (wanted {a["wanted"]})')
         with open(os.path.join(out_dir, 'report.md'), 'w') as stream:
             stream.write(f'# AMPH demo report\n\n```\n{table}\n```\n\n{verdict}\n\n'
                          f'Session time: {report["seconds"]} s\n')
