@@ -1,6 +1,7 @@
 """End-to-end system figures: EMG onset, sentence and STOP -> setpoints; writes system.json.
 
     python bench/bench_system.py [--pairs N] [--trials N] [--minutes M | --no-soak]
+        [--mode processes|inprocess] [--also-inprocess] [--kill NODE,...] [--plot PNG]
 
 Latencies (one process): the real nodes (emg_source replaying libemg's Myo recordings,
 gesture_node trained on the other repetitions, nlu_node, hand_controller), each spun by its
@@ -18,11 +19,16 @@ as its main() does), talking through the middleware; the bench's probe node publ
 3. STOP on /hand/command mid-grasp -> first setpoints equal to the frozen ones. Goal <= 20 ms.
 Baseline, same run: one std_msgs/String hop between two executor threads.
 
-Soak (separate processes through amph_control.bringup.Supervisor, the real path): emg_source
-(200 Hz, looping), gesture, nlu, hand_controller, simulator (camera 30 fps, physics) for
---minutes; every second a command (sentence / OPEN / CLOSE / STOP in turn); every 5 s the
-RSS of each node process, and continuously the command -> setpoints latency and the age of
-/camera/image_raw and /emg/raw messages on receipt; growth = last-third minus first-third.
+Soak (separate processes through amph_control.bringup.Supervisor, the real path): simulator
+(physics; its own camera renders only ~7 fps here, so a synthetic 30 fps camera process
+stands in), example_collector, dataset_recorder (into out/bench/system_soak_dataset),
+emg_source (200 Hz, looping), gesture, nlu, hand_controller, for --minutes; every second a
+command (sentence / OPEN / CLOSE / STOP in turn); every 5 s the RSS of each node process,
+the command -> setpoints latency and the age of /camera/image_raw and /emg/raw messages on
+receipt; growth = mean of the last third minus the first third, after 15 s of settling.
+--kill NODE[,NODE]: SIGKILL each at evenly spaced times and restart it 2 s later: the others
+must stay alive, a restarted hand controller must not resume the grasp it was killed in,
+and no example stored before the kill may be lost.
 """
 
 import argparse
@@ -527,7 +533,7 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
         'simulator': {'camera_fps': 0.0},
         'dataset_recorder': {'dataset_dir': dataset},
         'emg_source': {'source': 'replay', 'loop': True,
-                       'script': 'rest:2,fist:1.5,rest:2,spread:1.5'}})
+                       'script': 'rest:6,fist:1.5,rest:6,spread:1.5'}})
     entries.append(NodeEntry('synthetic_camera', 'bench', 'bench_system.py'))
     names.append('synthetic_camera')
 
@@ -699,6 +705,14 @@ def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, quie
     before = stored_examples(dataset)
     others = [n for n in sup.procs if n != name]
     if name == 'hand_controller':
+        # right after an EMG command, so the next one is ~7 s away
+        seen = len(ev['commands'])
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            with lock:
+                if any(src == 'emg' for _, _, src in ev['commands'][seen:]):
+                    break
+            time.sleep(0.01)
         cmd_pub.publish(HandCommand(action=HandCommand.GRASP, grasp='cylindrical',
                                     source='bench'))
         time.sleep(0.1)
@@ -712,6 +726,13 @@ def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, quie
     code = sup.procs[name].poll()
     sup.start(name)
     t_restart = time.time()
+    if name == 'hand_controller':           # until the new process publishes setpoints
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            with lock:
+                if ev['setpoints'] and ev['setpoints'][-1][0] > t_restart:
+                    break
+            time.sleep(0.05)
     time.sleep(quiet_s)
     with lock:
         after_restart = [(t, p) for t, p in ev['setpoints'] if t >= t_restart]
