@@ -768,14 +768,59 @@ def plot_soak(result, path):
     a.set_xlabel('time (s)')
     a.set_ylabel('RSS (MiB)')
     a.set_title('memory of each node process')
-    a.legend(fontsize=7)
+    a.legend(fontsize=6, loc='lower right', ncol=2)
     for key, label in (('command_latency_median_ms', 'command -> setpoints'),
                        ('camera_age_median_ms', 'camera frame age'),
                        ('emg_age_median_ms', 'EMG chunk age')):
         b.plot(t, [s[key] for s in samples], label=label)
+    for k in result.get('kills', []):
+        for ax in (a, b):
+            ax.axvline(k['killed_at_s'], color='grey', ls=':', lw=1)
+        a.text(k['killed_at_s'], a.get_ylim()[1], f" kill {k['node']}", fontsize=6,
+               va='top', rotation=90)
     b.set_xlabel('time (s)')
     b.set_ylabel('ms (median per 5 s)')
     b.set_title('queue latency')
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def plot_latencies(lat, path):
+    """Per-onset EMG latency split (window / after) and the sentence and STOP figures."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rows = [r for r in lat['emg_onset_to_setpoints']['rows'] if r['total_s'] is not None
+            and r['window_s'] is not None]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.6),
+                               gridspec_kw={'width_ratios': [2.2, 1]})
+    x = range(len(rows))
+    win = [1e3 * r['window_s'] for r in rows]
+    after = [1e3 * r['after_window_s'] for r in rows]
+    a.bar(x, win, color='tab:blue', label='onset -> deciding window end')
+    a.bar(x, after, bottom=win, color='tab:orange', label='window end -> setpoints')
+    a.axhline(100, color='k', ls='--', lw=1, label='goal 100 ms')
+    a.set_xticks(list(x))
+    a.set_xticklabels([r['gesture'][0] for r in rows], fontsize=6)
+    a.set_xlabel('onset (f = fist -> CLOSE, s = spread -> OPEN)')
+    a.set_ylabel('ms')
+    a.set_title(f"replayed EMG onset -> changed setpoints ({lat['nodes']})")
+    a.legend(fontsize=7)
+    names = ['String hop', 'sentence', 'STOP', 'EMG after window']
+    keys = [lat['baseline_string_hop'], lat['sentence_to_setpoints'],
+            lat['stop_to_frozen_setpoints'], lat['emg_onset_to_setpoints']['after_window']]
+    med = [k.get('median_ms', 0) for k in keys]
+    p95 = [k.get('p95_ms', 0) for k in keys]
+    b.bar(range(4), p95, color='lightgrey', label='p95')
+    b.bar(range(4), med, color='tab:green', label='median')
+    b.axhline(20, color='k', ls='--', lw=1, label='goal 20 ms (sentence, STOP)')
+    b.set_xticks(range(4))
+    b.set_xticklabels(names, fontsize=7, rotation=15)
+    b.set_ylabel('ms')
+    b.set_title('-> setpoints received')
     b.legend(fontsize=7)
     fig.tight_layout()
     os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -850,10 +895,22 @@ def main(argv=None):
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'system.json'))
     parser.add_argument('--plot', default='',
                         help='draw the soak to this PNG (docs/img/system_soak.png)')
+    parser.add_argument('--latency-plot', default='',
+                        help='draw the latencies to this PNG (docs/img/system_latency.png)')
+    parser.add_argument('--replot', default='', metavar='JSON',
+                        help='only redraw --plot / --latency-plot from a written report')
     parser.add_argument('--camera-publisher', type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.camera_publisher:
         return camera_publisher(args.camera_publisher)
+    if args.replot:
+        with open(args.replot, encoding='utf-8') as stream:
+            old = json.load(stream)
+        if args.plot and 'soak' in old:
+            plot_soak(old['soak'], args.plot)
+        if args.latency_plot:
+            plot_latencies(old['latencies'], args.latency_plot)
+        return 0
     report = {'machine': machine(),
               'goals_ms': {'emg_onset_to_setpoints_median': 100.0,
                            'emg_after_window_median': 10.0,
@@ -868,6 +925,8 @@ def main(argv=None):
         report['latencies_inprocess'] = latencies('inprocess', args)
     report['machine']['load_average_after_latencies'] = [
         round(v, 2) for v in os.getloadavg()]
+    if args.latency_plot:
+        plot_latencies(report['latencies'], args.latency_plot)
     if not args.no_soak and args.minutes > 0:
         report['soak'] = soak(args.minutes, os.path.join(TOP, 'out', 'bench',
                                                          'system_soak.log'), kill=args.kill)
