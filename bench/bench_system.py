@@ -837,7 +837,7 @@ def fmt(s):
 
 
 def latencies(mode, args):
-    """The three paths and the baseline, with the nodes as processes or in this process."""
+    """Measure the three paths and the baseline, nodes as processes or in this process."""
     out = {'nodes': mode}
     system = System(mode, log=os.path.join(TOP, 'out', 'bench', 'system_nodes.log'))
     try:
