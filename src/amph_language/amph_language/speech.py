@@ -7,8 +7,11 @@
 The decoder uses pocketsphinx's shipped en-us acoustic model, a JSGF grammar generated from
 data/grammar.cfg + data/lexicon.txt and pronunciations copied from the shipped
 cmudict-en-us.dict. A command must follow the keyword ("hand, perform a pinch grasp"): the
-keyword is checked by pocketsphinx's keyword spotter at the start of the utterance, or it may
-come alone in the utterance just before the command. No network, no downloads.
+grammar starts with the keyword, so utterances whose best path does not begin with it are
+ignored (pocketsphinx's own keyword spotter found a short keyword such as "hand" in only
+about half of the synthesised utterances, so the grammar does the spotting). A keyword said
+alone arms the recogniser for the next utterance. Partial hypotheses (the search ended
+outside a final state) are rejected by parsing them. No network, no downloads.
 """
 
 from dataclasses import dataclass
