@@ -15,13 +15,16 @@ def _rule_name(symbol):
     return re.sub(r'[^A-Za-z0-9_]', '_', symbol)
 
 
-def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=()):
+def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=(), bare=None):
     """Return JSGF text whose public rule <utterance> is 'keyword (<VP> | <S>)'.
 
     Every non-terminal becomes a rule with its alternatives; every part-of-speech tag a rule
     listing its words. The keyword is required (or optional with required=False). With
     `garbage` words, the alternative `<garbage>+` competes with the commands (out-of-grammar
-    speech then decodes as garbage instead of being forced onto a command).
+    speech then decodes as garbage instead of being forced onto a command). With `bare`, a
+    rule from a start symbol to one part-of-speech tag (VP -> VB: "open", "stop") only
+    admits those words (e.g. ('stop',)): one-word commands are what other speech is most
+    often forced onto. The result stays a subset of what the parser accepts.
     """
     grammar = grammar or load_grammar()
     lines = ['#JSGF V1.0;', '', f'grammar {name};', '']
@@ -36,6 +39,12 @@ def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=()):
         lines.append(f'public <utterance> = {kw}({start});')
     alternatives = {}
     for rule in grammar.rules:
+        if (bare is not None and rule.lhs in grammar.start and len(rule.rhs) == 1
+                and rule.rhs[0] in grammar.tags):
+            words = [w for w in grammar.words_of(rule.rhs[0]) if w in bare]
+            if words:
+                alternatives.setdefault(rule.lhs, []).append(' | '.join(words))
+            continue
         alternatives.setdefault(rule.lhs, []).append(
             ' '.join(f'<{_rule_name(s)}>' for s in rule.rhs))
     for lhs, alts in alternatives.items():

@@ -119,7 +119,7 @@ class SpeechRecognizer:
     """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
 
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
-                 garbage=None, **options):
+                 garbage=None, bare=('stop',), **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -128,6 +128,8 @@ class SpeechRecognizer:
         insertion penalty and language weight (tuned on synthesised commands, see
         bench/bench_language.py). garbage: optional list of out-of-grammar filler words that
         compete with the commands, so that other speech is rejected (None = none).
+        bare: the only words accepted as one-word commands by voice (default: "stop"; None
+        = all verbs; see make_jsgf): other speech was often forced onto "open" or "release".
         Further keyword arguments are pocketsphinx options (beam=1e-60, ...).
         """
         from pocketsphinx import Config, Decoder
@@ -142,7 +144,7 @@ class SpeechRecognizer:
         hmm, full_dict = model_paths()
         words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
-                              garbage=self.garbage)
+                              garbage=self.garbage, bare=bare)
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
             f.write(make_dictionary(words, full_dict))
             dict_file = f.name

@@ -55,6 +55,13 @@ def test_every_sentence_of_the_jsgf_parses():
     grammar = load_grammar()
     parser = CykParser(grammar)
     jsgf = make_jsgf(grammar, keyword='hand')
+    _check(jsgf, grammar, parser)
+    bare = make_jsgf(grammar, keyword='hand', bare=('stop',))
+    assert '| (stop);' in bare
+    _check(bare, grammar, parser, one_word={'stop'})
+
+
+def _check(jsgf, grammar, parser, one_word=None):
     rules = _rules(jsgf)
     assert rules['utterance'].startswith('hand ')
     rng = random.Random(7)
@@ -63,6 +70,8 @@ def test_every_sentence_of_the_jsgf_parses():
         words = _expand(rules, rules['utterance'], rng)
         assert words[0] == 'hand'
         parser.parse(words[1:])  # raises ParseFailure if the recogniser could say more
+        if one_word is not None and len(words) == 2:
+            assert words[1] in one_word
         seen.update(words)
     assert set(grammar.words()) <= seen | {'hand'}
 

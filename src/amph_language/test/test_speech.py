@@ -86,3 +86,9 @@ def test_bad_audio(tmp_path, rec):
     assert not rec.recognize(np.zeros(100, np.int16)).accepted
     noise = np.random.default_rng(0).normal(0, 3000, RATE * 2).astype(np.int16)
     assert not rec.recognize(noise).accepted
+
+
+def test_one_word_commands_by_voice_are_limited_to_stop(rec):
+    assert '(stop);' in rec.jsgf and '(<VB>)' not in rec.jsgf
+    result = rec.recognize(synthesise('hand, stop', 'en-us', 130))
+    assert result.accepted and result.text == 'stop'
