@@ -18,8 +18,11 @@ fi
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$_amph_top/tools/ros2cli/fastdds_discovery.xml}
 mkdir -p "$_amph_top/log"
 if [ "${1:-}" != --no-install ] && [ -f "$_amph_top/install/setup.bash" ]; then
+  # colcon's setup scripts read unset variables: allow that while sourcing them.
+  case $- in *u*) _amph_u=1; set +u;; *) _amph_u=;; esac
   # shellcheck source=/dev/null
   source "$_amph_top/install/setup.bash"
+  [ -n "$_amph_u" ] && set -u
 fi
 export AMPH_DATA="${AMPH_DATA:-$_amph_top/data}"
-unset _amph_top _amph_libs
+unset _amph_top _amph_libs _amph_u
