@@ -41,13 +41,22 @@ class GraspClassifier:
         start = time.perf_counter()
         x = torch.from_numpy(preprocess(image)).unsqueeze(0)
         with torch.inference_mode():
-            post = torch.softmax(self.model(x), dim=1)[0].numpy().astype(np.float64)
+            post = _softmax(self.model, x)[0].numpy().astype(np.float64)
         idx = int(np.argmax(post))
         return Prediction(idx, GRASPS[idx], post, (time.perf_counter() - start) * 1e3)
 
     def posteriors(self, images, batch_size=256):
         """Classify a sequence of RGB images; return an (N, 6) array of probabilities."""
         return posteriors_of(self.model, preprocess_batch(images), batch_size)
+
+
+def _softmax(model, x):
+    """Posteriors of a batch; averaged with the mirrored images if the model asks for it."""
+    if not getattr(model, 'flip_average', False):
+        return torch.softmax(model(x), dim=1)
+    n = x.shape[0]
+    post = torch.softmax(model(torch.cat([x, torch.flip(x, dims=(3,))])), dim=1)
+    return 0.5 * (post[:n] + post[n:])
 
 
 def posteriors_of(model, inputs, batch_size=256):
@@ -57,7 +66,7 @@ def posteriors_of(model, inputs, batch_size=256):
     with torch.inference_mode():
         for i in range(0, len(inputs), batch_size):
             x = torch.as_tensor(inputs[i:i + batch_size])
-            out.append(torch.softmax(model(x), dim=1).numpy())
+            out.append(_softmax(model, x).numpy())
     if not out:
         return np.zeros((0, len(GRASPS)))
     return np.concatenate(out).astype(np.float64)

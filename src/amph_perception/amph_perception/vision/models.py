@@ -40,7 +40,16 @@ def _block(cin, cout, stride):
 
 
 class GraspCNN(nn.Module):
-    """Small CNN: four 3x3 conv blocks (three strided), average+max pooling, one linear layer."""
+    """Small CNN: four 3x3 conv blocks (three strided) and one linear layer.
+
+    The output layer sees multi-scale features: the average and the maximum of each channel
+    of blocks 2, 3 and 4 (so small parts such as the dice's pips or the banana's yellow stay
+    visible beside the coarse shape), plus the mean and spread of each input colour channel.
+    Posteriors are averaged over the image and its mirror (`flip_average`).
+    """
+
+    #: Inference averages the posteriors of the image and its left-right mirror.
+    flip_average = True
 
     def __init__(self, num_classes=NUM_CLASSES, width=16):
         """Build the network; `width` is the channel count of the first block."""
@@ -51,12 +60,20 @@ class GraspCNN(nn.Module):
             *_block(w, 2 * w, 2),      # 15x20
             *_block(2 * w, 4 * w, 2),  # 8x10
             *_block(4 * w, 4 * w, 1))
-        self.head = nn.Linear(8 * w, num_classes)
+        # Outputs (after ReLU) of blocks 2, 3 and 4 feed the output layer.
+        relus = [i for i, m in enumerate(self.features) if isinstance(m, nn.ReLU)]
+        self._taps = frozenset(relus[1:])
+        self.head = nn.Linear(2 * (2 + 4 + 4) * w + 6, num_classes)
 
     def embed(self, x):
-        """Return the pooled features (N, 8 * width): what the output layer sees."""
-        f = self.features(x)
-        return torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3))], dim=1)
+        """Return what the output layer sees (N, 20 * width + 6)."""
+        outs = [x.mean(dim=(2, 3)), x.std(dim=(2, 3))]
+        f = x
+        for i, layer in enumerate(self.features):
+            f = layer(f)
+            if i in self._taps:
+                outs += [f.mean(dim=(2, 3)), f.amax(dim=(2, 3))]
+        return torch.cat(outs, dim=1)
 
     def forward(self, x):
         """Return logits (N, 6) of a batch (N, 3, 60, 80)."""

@@ -2,9 +2,10 @@
 
 Two recipes: the paper's protocol for the MLP baseline (50/25/25 stratified split, five
 folds, the fold with the best validation accuracy kept) and the default recipe for the CNN
-(75/25 stratified split, augmentation, AdamW, cosine schedule). Fast adaptation fine-tunes a
-copy of the current model on the newest examples mixed with a class-balanced replay of older
-ones, so new examples of one object do not make the network forget the others.
+(75/25 stratified split, augmentation of placement and lighting, label smoothing, AdamW,
+one-cycle schedule). Fast adaptation refits the output layer of a copy of the current model
+on the newest examples mixed with a class-balanced replay of older ones, so new examples of
+one object do not make the network forget the others.
 """
 
 import copy
@@ -31,6 +32,7 @@ class Recipe:
     lr: float = 3e-3
     weight_decay: float = 1e-4
     augment: bool = True
+    label_smoothing: float = 0.0
     seed: int = 0
 
 
@@ -48,7 +50,7 @@ class AdaptRecipe:
 
 
 DEFAULT_RECIPE = Recipe('cnn', epochs=40, batch_size=64, lr=4e-3, weight_decay=1e-4,
-                        augment=True)
+                        augment=True, label_smoothing=0.1)
 PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_decay=0.0,
                       augment=False)
 
@@ -87,16 +89,30 @@ def stratified_split(labels, fractions, seed=0):
 
 
 def augment_batch(x, gen):
-    """Random shift (up to 6 px), horizontal flip and brightness/contrast jitter."""
+    """Random placement and lighting: the views a palm camera sees of one object.
+
+    Each image is shifted (up to 15 % of its size), scaled (+-10 %), rotated (+-0.1 rad) and
+    mirrored at random (one affine resampling, edges reflected), then its brightness,
+    contrast and the balance of its colour channels are jittered.
+    """
     n = x.shape[0]
-    out = torch.empty_like(x)
-    shifts = torch.randint(-6, 7, (n, 2), generator=gen)
-    flips = torch.rand(n, generator=gen) < 0.5
-    for i in range(n):
-        img = torch.roll(x[i], shifts=(int(shifts[i, 0]), int(shifts[i, 1])), dims=(1, 2))
-        out[i] = torch.flip(img, dims=(2,)) if flips[i] else img
-    gain = 1.0 + 0.2 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5)
-    bias = 0.4 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5)
+
+    def rand(*shape):
+        return torch.rand(*shape, generator=gen)
+    scale = 1.0 + 0.1 * (2 * rand(n) - 1)
+    angle = 0.1 * (2 * rand(n) - 1)
+    mirror = torch.where(rand(n) < 0.5, -1.0, 1.0)
+    cos, sin = torch.cos(angle) / scale, torch.sin(angle) / scale
+    theta = torch.zeros(n, 2, 3)
+    theta[:, 0, 0] = cos * mirror
+    theta[:, 0, 1] = -sin
+    theta[:, 1, 0] = sin * mirror
+    theta[:, 1, 1] = cos
+    theta[:, :, 2] = 0.3 * (2 * rand(n, 2) - 1)
+    grid = nn.functional.affine_grid(theta, list(x.shape), align_corners=False)
+    out = nn.functional.grid_sample(x, grid, padding_mode='reflection', align_corners=False)
+    gain = 1.0 + 0.2 * (rand(n, 1, 1, 1) - 0.5) + 0.1 * (2 * rand(n, 3, 1, 1) - 1)
+    bias = 0.4 * (rand(n, 1, 1, 1) - 0.5) + 0.1 * (2 * rand(n, 3, 1, 1) - 1)
     return out * gain + bias
 
 
@@ -120,7 +136,7 @@ def fit(model, inputs, labels, recipe, progress=None):
     counts = torch.bincount(y, minlength=len(GRASPS)).float()
     weights = torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
                           torch.zeros_like(counts))
-    loss_fn = nn.CrossEntropyLoss(weight=weights)
+    loss_fn = nn.CrossEntropyLoss(weight=weights, label_smoothing=recipe.label_smoothing)
     history = []
     model.train()
     for epoch in range(recipe.epochs):
