@@ -30,10 +30,15 @@ from amph_perception.vision.ros_convert import rgb_to_msg, stamp_ns
 torch.set_num_threads(1)
 
 
+# A DDS domain of its own: colleagues' nodes and tests on this machine (domain 0) must not
+# feed these nodes frames, models or labels.
+DOMAIN_ID = 120 + os.getpid() % 100
+
+
 @pytest.fixture(scope='module')
 def ros():
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
     executor = MultiThreadedExecutor(num_threads=4, context=ctx)
     thread = threading.Thread(target=executor.spin, daemon=True)
     helper = rclpy.create_node('vision_test_helper', context=ctx)
@@ -95,11 +100,14 @@ def test_classifier_hot_swaps_mid_stream_without_dropping_frames(ros):
     assert wait_for(lambda: node.classifier is not None)
     assert wait_for(lambda: img_pub.get_subscription_count() >= 1)
     n = 60
+    # At most three frames in flight (the sensor QoS keeps five), so a loaded machine does not
+    # drop frames; a frame lost while the model is swapped still fails the wait.
     for i in range(n):
         if i == n // 2:
             model_pub.publish(_model_msg('v0002-adapt', seed=2))
         img_pub.publish(_frame(i))
         time.sleep(0.01)
+        assert wait_for(lambda i=i: len(preds) >= i - 2), f'frame {i - 3} not classified'
     assert wait_for(lambda: len(preds) >= n), f'{len(preds)} of {n} frames classified'
     stamps = [p.header.stamp.sec - 1000 for p in preds]
     assert stamps == list(range(n))                 # every frame, in order, own stamp
@@ -119,6 +127,9 @@ def test_classifier_hot_swaps_mid_stream_without_dropping_frames(ros):
     assert preds[-1].model_version == 'v0002-adapt' and node.classifier.version == 'v0002-adapt'
     executor.remove_node(node)
     node.destroy_node()
+    # The model publisher is transient local: later tests must not receive its last model.
+    helper.destroy_publisher(model_pub)
+    helper.destroy_publisher(img_pub)
 
 
 def test_collector_labels_the_decision_frame(ros):

@@ -42,7 +42,7 @@ class AdaptRecipe:
 
     steps: int = 200
     lr: float = 0.01
-    new_weight: float = 4.0
+    new_weight: float = 1.0
     anchor: float = 0.05
     max_replay: int = 2000
     distill: float = 0.8
