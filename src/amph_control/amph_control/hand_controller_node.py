@@ -5,12 +5,10 @@ Thin wrapper of amph_control.hand_controller.HandController. Setpoints go out at
 wait for the next tick); /hand/status goes out on every change (reliable, transient local).
 """
 
-import sys
 
 from amph_common import GRASPS
+from amph_common.node_main import run_node
 from amph_msgs.msg import GraspPrediction, HandCommand, HandStatus
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
@@ -171,18 +169,4 @@ class HandControllerNode(Node):
 
 def main(args=None):
     """Run the hand controller node."""
-    rclpy.init(args=args)
-    try:
-        node = HandControllerNode()
-    except ConfigError as exc:
-        print(exc, file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(HandControllerNode, 'hand_controller', errors=(ConfigError,), args=args)

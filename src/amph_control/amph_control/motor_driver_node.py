@@ -8,11 +8,9 @@ setpoints) are logged and published as text on ~/faults (/motor_driver/faults).
 """
 
 import os
-import sys
 
+from amph_common.node_main import run_node
 from amph_msgs.msg import HandCommand, HandStatus
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
@@ -144,18 +142,4 @@ class MotorDriverNode(Node):
 
 def main(args=None):
     """Run the motor driver node."""
-    rclpy.init(args=args)
-    try:
-        node = MotorDriverNode()
-    except ConfigError as exc:
-        print(exc, file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(MotorDriverNode, 'motor_driver', errors=(ConfigError,), args=args)

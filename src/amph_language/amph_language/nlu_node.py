@@ -4,9 +4,9 @@ Thin wrapper around amph_language.nlu.Understander. Only an understood utterance
 hand; a failure is published on /nlu/result alone (with its kind and reason).
 """
 
+from amph_common.node_main import run_node
 from amph_msgs.msg import GraspLabel, HandCommand, Understanding
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
@@ -97,21 +97,7 @@ class NluNode(Node):
 
 def main(args=None):
     """Run the node until shut down."""
-    rclpy.init(args=args)
-    try:
-        node = NluNode()
-    except (OSError, ValueError) as exc:
-        print(f'nlu_node: cannot load the DCG model: {exc}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NluNode, 'nlu_node', args=args)
 
 
 if __name__ == '__main__':

@@ -1,6 +1,6 @@
 """Camera node: frames from a device, video file or image folder on /camera/image_raw."""
 
-import rclpy
+from amph_common.node_main import run_node
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import qos_profile_sensor_data
@@ -87,13 +87,4 @@ class CameraNode(Node):
 
 def main(args=None):
     """Run the camera node."""
-    rclpy.init(args=args)
-    node = CameraNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return run_node(CameraNode, 'camera_node', args=args)

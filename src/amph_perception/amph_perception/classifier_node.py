@@ -1,10 +1,9 @@
 """Grasp classifier node: /camera/image_raw -> /grasp/prediction, hot-swapping /grasp/model."""
 
 from amph_common import GRASPS
+from amph_common.node_main import run_node
 from amph_msgs.msg import GraspModel, GraspPrediction
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
@@ -98,16 +97,4 @@ def main(args=None):
     """Run the classifier node (two threads: frames and model swaps)."""
     import torch
     torch.set_num_threads(1)
-    rclpy.init(args=args)
-    node = ClassifierNode()
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return run_node(ClassifierNode, 'classifier_node', threads=2, args=args)

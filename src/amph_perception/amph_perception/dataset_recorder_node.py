@@ -2,8 +2,8 @@
 
 import os
 
+from amph_common.node_main import run_node
 from amph_msgs.msg import GraspExample
-import rclpy
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import QoSProfile
@@ -43,13 +43,4 @@ class DatasetRecorderNode(Node):
 
 def main(args=None):
     """Run the dataset recorder."""
-    rclpy.init(args=args)
-    node = DatasetRecorderNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return run_node(DatasetRecorderNode, 'dataset_recorder', args=args)

@@ -10,10 +10,10 @@ first sample's index since the start.
 
 import time
 
+from amph_common.node_main import run_node
 from amph_msgs.msg import EmgSamples
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
@@ -125,12 +125,4 @@ class EmgSourceNode(Node):
 
 def main(args=None):
     """Run the node until shut down."""
-    rclpy.init(args=args)
-    node = EmgSourceNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(EmgSourceNode, 'emg_source', args=args)

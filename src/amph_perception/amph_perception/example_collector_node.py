@@ -7,8 +7,8 @@ labels that frame while the decision is recent (decision_window), else the curre
 """
 
 from amph_common import GRASPS
+from amph_common.node_main import run_node
 from amph_msgs.msg import GraspExample, GraspLabel, GraspPrediction, HandCommand
-import rclpy
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
@@ -96,13 +96,4 @@ class ExampleCollectorNode(Node):
 
 def main(args=None):
     """Run the example collector."""
-    rclpy.init(args=args)
-    node = ExampleCollectorNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return run_node(ExampleCollectorNode, 'example_collector', args=args)

@@ -14,13 +14,12 @@ import threading
 import time
 
 from amph_common import GESTURES
+from amph_common.node_main import run_node
 from amph_msgs.msg import EmgSamples, Gesture, HandCommand
 from amph_msgs.srv import Calibrate
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 
@@ -237,14 +236,4 @@ class GestureNode(Node):
 
 def main(args=None):
     """Run the node (multi-threaded: calibration waits while the stream flows)."""
-    rclpy.init(args=args)
-    node = GestureNode()
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(GestureNode, 'gesture_node', threads=3, args=args)

@@ -12,11 +12,10 @@ import json
 import os
 import threading
 
+from amph_common.node_main import run_node
 from amph_msgs.msg import GraspExample, GraspModel
 from amph_msgs.srv import Retrain
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -153,16 +152,4 @@ class TrainerNode(Node):
 
 def main(args=None):
     """Run the trainer node (multi-threaded: examples are stored while training runs)."""
-    rclpy.init(args=args)
-    node = TrainerNode()
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return run_node(TrainerNode, 'trainer_node', threads=3, args=args)

@@ -9,9 +9,9 @@ Physics runs in real time at `physics_rate_hz`, headless unless `gui` is true.
 import math
 import time
 
+from amph_common.node_main import run_node
 from amph_msgs.msg import HandCommand, HandStatus
 from amph_msgs.srv import PlaceObject
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
@@ -221,21 +221,7 @@ class SimulatorNode(Node):
 
 def main(args=None):
     """Run the simulator until interrupted."""
-    rclpy.init(args=args)
-    try:
-        node = SimulatorNode()
-    except (ValueError, RuntimeError) as exc:
-        print(f'simulator: {exc}')
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimulatorNode, 'simulator', args=args)
 
 
 if __name__ == '__main__':
