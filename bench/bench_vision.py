@@ -84,7 +84,7 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
     """Train on six objects, add the new object `step` at a time; return the curve."""
     import torch
 
-    from amph_perception.vision.trainer import (AdaptRecipe, adapt, recipe_for,
+    from amph_perception.vision.trainer import (adapt, adapt_recipe_for, recipe_for,
                                                 train_default, train_paper)
     torch.set_num_threads(1)
     base_mask = objs != NEW_OBJECT
@@ -103,7 +103,7 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
     for k in range(step, len(new_idx) + 1, step):
         chunk = new_idx[k - step:k]
         t0 = time.perf_counter()
-        model = adapt(model, x[chunk], y[chunk], old_x, old_y, AdaptRecipe(seed=seed + k))
+        model = adapt(model, x[chunk], y[chunk], old_x, old_y, adapt_recipe_for(arch, seed + k))
         adapt_times.append(time.perf_counter() - t0)
         old_x = np.concatenate([old_x, x[chunk]])
         old_y = np.concatenate([old_y, y[chunk]])
@@ -168,7 +168,7 @@ def _child(task, arch, payload, queue):
     torch.set_num_threads(payload['threads'])
     from amph_perception.vision.classifier import GraspClassifier
     from amph_perception.vision.models import build_model
-    from amph_perception.vision.trainer import adapt, AdaptRecipe, recipe_for, train_default
+    from amph_perception.vision.trainer import adapt, adapt_recipe_for, recipe_for, train_default
     data = np.load(payload['npz'])
     x, y = data['x'], data['y']
     base = _peak_rss_mb()
@@ -195,10 +195,10 @@ def _child(task, arch, payload, queue):
         model = build_model(arch).eval()
         n = payload['newest']
         t0 = time.perf_counter()
-        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe())
+        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], adapt_recipe_for(arch))
         cold = time.perf_counter() - t0
         t0 = time.perf_counter()  # the trainer node is a long-running process: warm
-        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], AdaptRecipe(seed=1))
+        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], adapt_recipe_for(arch, 1))
         out = {'seconds': time.perf_counter() - t0, 'cold_seconds': cold, 'new_examples': n,
                'old_examples': int(len(y) - n)}
     peak = _peak_rss_mb()

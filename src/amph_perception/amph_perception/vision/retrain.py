@@ -14,7 +14,7 @@ import numpy as np
 from amph_perception.vision.dataset import load_examples
 from amph_perception.vision.model_io import ModelInfo, model_from_bytes, model_to_bytes
 from amph_perception.vision.preprocess import preprocess
-from amph_perception.vision.trainer import (AdaptRecipe, adapt, evaluate, recipe_for,
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, recipe_for,
                                             train_default, train_paper)
 
 
@@ -48,7 +48,7 @@ class RetrainEngine:
         self.epochs = int(epochs)
         self.holdout = float(holdout)
         self.adapt_newest = int(adapt_newest)
-        self.adapt_recipe = adapt_recipe or AdaptRecipe(seed=seed)
+        self.adapt_recipe = adapt_recipe  # None: the standard recipe of the model's architecture
         self.seed = int(seed)
         self.current = None  # (model, ModelInfo)
         self._cache = {}
@@ -122,7 +122,8 @@ class RetrainEngine:
         x_new, y_new, x_old, y_old = x[-n_new:], y[-n_new:], x[:-n_new], y[:-n_new]
         model, info = self.current
         before = evaluate(model, x_old, y_old) if len(y_old) else None
-        adapted = adapt(model, x_new, y_new, x_old, y_old, self.adapt_recipe)
+        recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
+        adapted = adapt(model, x_new, y_new, x_old, y_old, recipe)
         after = evaluate(adapted, x_old, y_old) if len(y_old) else None
         on_new = evaluate(adapted, x_new, y_new)
         overall = evaluate(adapted, x, y)

@@ -55,6 +55,16 @@ PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_dec
                       augment=False)
 
 
+def adapt_recipe_for(architecture, seed=0):
+    """Return the adaptation recipe of an architecture.
+
+    The CNN weights new examples like old ones (measured: fewest points lost on other
+    objects, banana still >= 90 % after 20); the paper's MLP keeps the 4x weight it was
+    benchmarked with, without which it learns the new object far slower.
+    """
+    return AdaptRecipe(new_weight=4.0 if architecture == 'paper_mlp' else 1.0, seed=seed)
+
+
 def recipe_for(architecture):
     """Return a copy of the standard recipe of an architecture."""
     base = PAPER_RECIPE if architecture == 'paper_mlp' else DEFAULT_RECIPE
