@@ -5,9 +5,9 @@ The real nodes talk over the real topics (/hand/command, /hand/setpoints, /hand/
 within each of the driver's control steps.
 """
 
-import threading
 import time
 
+from amph_common.testing import SpunNodes, wait_until
 from amph_control.hand_controller_node import HandControllerNode
 from amph_control.mock_hand import FirstOrderMotor, MockHand
 from amph_control.motor_driver import make_pin_factory
@@ -17,7 +17,6 @@ from amph_msgs.msg import HandCommand
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
@@ -43,23 +42,11 @@ class System:
         self.probe.create_subscription(String, '/motor_driver/faults',
                                        lambda m: self.faults.append(m.data),
                                        QoSProfile(depth=10))
-        self.executors, self.threads = [], []
-        for node in (self.controller, self.driver, self.probe):
-            executor = SingleThreadedExecutor(context=self.context)
-            executor.add_node(node)
-            thread = threading.Thread(target=executor.spin, daemon=True)
-            thread.start()
-            self.executors.append(executor)
-            self.threads.append(thread)
+        self.spun = SpunNodes(self.context, (self.controller, self.driver, self.probe))
         assert self.wait(lambda: self.command_pub.get_subscription_count() >= 2)
 
     def wait(self, condition, timeout=8.0):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.002)
-        return True
+        return wait_until(condition, timeout, period=0.002)
 
     def command(self, action, grasp=''):
         self.command_pub.publish(HandCommand(action=action, grasp=grasp, source='test'))
@@ -68,13 +55,7 @@ class System:
         return self.driver.core.states()[1]
 
     def close(self):
-        for executor in self.executors:
-            executor.shutdown()
-        for thread in self.threads:
-            thread.join(timeout=5)
-        for node in (self.controller, self.driver, self.probe):
-            node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        self.spun.close()
 
 
 @pytest.fixture

@@ -4,9 +4,9 @@ The controller ramps postures on /hand/setpoints and reads /hand/motor_states; t
 simulator's tendon hand executes them; STOP and POWER_DOWN reach the simulated motors.
 """
 
-import threading
 import time
 
+from amph_common.testing import SpunNodes, wait_until
 from amph_control.hand_controller_node import HandControllerNode
 from amph_control.postures import load_postures, MOTOR_NAMES
 from amph_msgs.msg import HandCommand, HandStatus
@@ -14,7 +14,6 @@ from amph_msgs.srv import PlaceObject
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -43,23 +42,11 @@ class System:
                                        QoSProfile(depth=10))
         self.place = self.probe.create_client(PlaceObject, '/sim/place_object')
         self.reset = self.probe.create_client(Trigger, '/sim/reset')
-        self.executors, self.threads = [], []
-        for node in (self.controller, self.sim, self.probe):
-            executor = SingleThreadedExecutor(context=self.context)
-            executor.add_node(node)
-            thread = threading.Thread(target=executor.spin, daemon=True)
-            thread.start()
-            self.executors.append(executor)
-            self.threads.append(thread)
+        self.spun = SpunNodes(self.context, (self.controller, self.sim, self.probe))
         assert self.wait(lambda: self.command_pub.get_subscription_count() >= 2)
 
     def wait(self, condition, timeout=15.0):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.01)
-        return True
+        return wait_until(condition, timeout, period=0.01)
 
     def command(self, action, grasp=''):
         self.command_pub.publish(HandCommand(action=action, grasp=grasp, source='test'))
@@ -68,13 +55,7 @@ class System:
         return [self.sim.world.model.measured[m] for m in MOTOR_NAMES]
 
     def close(self):
-        for executor in self.executors:
-            executor.shutdown()
-        for thread in self.threads:
-            thread.join(timeout=5)
-        for node in (self.controller, self.sim, self.probe):
-            node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        self.spun.close()
 
 
 @pytest.fixture

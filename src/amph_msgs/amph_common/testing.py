@@ -56,3 +56,46 @@ def ros_domain():
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+def wait_until(condition, timeout, period=0.01):
+    """Poll `condition()` until it is true or `timeout` seconds pass; return whether it was."""
+    import time
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(period)
+    return True
+
+
+class SpunNodes:
+    """Spin each node of one rclpy context on its own executor thread, for multi-node tests.
+
+    close() stops the executors, joins the threads, destroys the nodes and shuts the context
+    down, so a test leaves no rclpy state behind.
+    """
+
+    def __init__(self, context, nodes):
+        import threading
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = context
+        self.nodes = list(nodes)
+        self.executors, self.threads = [], []
+        for node in self.nodes:
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            thread = threading.Thread(target=executor.spin, daemon=True)
+            thread.start()
+            self.executors.append(executor)
+            self.threads.append(thread)
+
+    def close(self):
+        import rclpy
+        for executor in self.executors:
+            executor.shutdown()
+        for thread in self.threads:
+            thread.join(timeout=5)
+        for node in self.nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=self.context)
