@@ -45,6 +45,7 @@ NODES = ('simulator', 'classifier_node', 'example_collector', 'dataset_recorder'
          'trainer_node', 'gesture', 'speech', 'nlu', 'hand_controller')
 CORRECTION = 'no, perform a {grasp} grasp'
 SETTLE_S = 1.0   # let the fingers settle on the object before the hold is judged
+SETTLE_VIEW_S = 0.8   # let a placed object come to rest in the camera's view
 
 
 class DemoError(RuntimeError):
@@ -333,8 +334,11 @@ class Driver:
 def close_and_judge(drv, timeline, name, label):
     """EMG fist -> wait for the hold -> ask the simulator whether the object is held."""
     t_place = time.monotonic()
-    pred = drv.wait_for(lambda: drv.prediction and drv.prediction[0] > t_place + 0.3
-                        and drv.prediction, 10.0, f'a grasp prediction of {name}')[1]
+    # Let the object settle in view; the controller uses the newest prediction at the fist.
+    drv.wait_for(lambda: drv.prediction and drv.prediction[0] > t_place + SETTLE_VIEW_S,
+                 10.0, f'a grasp prediction of {name}')
+    with drv.lock:
+        pred = drv.prediction[1]
     p = max(pred.posteriors) if len(pred.posteriors) else 0.0
     timeline.log(name, f'classifier ({pred.model_version}): {pred.grasp} p={p:.2f}')
     t_fist = time.monotonic()
@@ -355,7 +359,7 @@ def open_hand(drv, timeline, name):
     timeline.log(name, 'EMG: spread -> hand open')
 
 
-def session(drv, timeline, out_dir, seed):
+def session(drv, timeline, out_dir, seed, corrections=3):
     """Run the scripted session; return the summary rows and the adaptation outcome."""
     rows = []
     drv.wait_for(lambda: drv.model_version, 60.0, 'the first grasp model on /grasp/model')
@@ -380,23 +384,31 @@ def session(drv, timeline, out_dir, seed):
     name = NEW_OBJECT if NEW_OBJECT in wrong or not wrong else wrong[0]
     want = PAPER_GRASPS[name]
     sentence = CORRECTION.format(grasp=want)
-    drv.place(name, seed + OBJECTS.index(name))
-    timeline.log(name, f'placed again for the correction (wearer wants {want})')
-    pred, status = close_and_judge(drv, timeline, name, want)
+    first = None
     before = drv.model_version
-    n_results = len(drv.results)
-    secs = drv.say('hand ' + sentence)
-    timeline.log('speech', f'spoken (espeak-ng, {secs:.1f} s): "hand, {sentence}"')
-    result = drv.wait_for(lambda: len(drv.results) > n_results and drv.results[-1], 30.0,
-                          'the NLU result of the spoken correction')
-    timeline.log('nlu', f'heard "{result.text}" -> action={result.action or "-"} '
-                 f'grasp={result.grasp or "-"} failure={result.failure or "-"}')
-    if result.action != 'grasp' or result.grasp != want:
-        raise DemoError(f'the correction was not understood as a {want} grasp: '
-                        f'{result.failure_reason or result.action}')
-    drv.wait_for(lambda: drv.status and drv.status.active_grasp == want, 10.0,
-                 f'the {want} grasp to execute')
-    timeline.log(name, f'hand: {want} grasp executed (override); the pre-grasp image labelled')
+    for k in range(corrections):
+        # The wearer meets the object again (another pose) and corrects the grasp each time.
+        drv.place(name, seed + 200 + k)
+        timeline.log(name, f'placed again, correction {k + 1} of {corrections} '
+                     f'(wearer wants {want})')
+        pred, status = close_and_judge(drv, timeline, name, want)
+        first = first or pred
+        n_results = len(drv.results)
+        secs = drv.say('hand ' + sentence)
+        timeline.log('speech', f'spoken (espeak-ng, {secs:.1f} s): "hand, {sentence}"')
+        result = drv.wait_for(lambda: len(drv.results) > n_results and drv.results[-1],
+                              30.0, 'the NLU result of the spoken correction')
+        timeline.log('nlu', f'heard "{result.text}" -> action={result.action or "-"} '
+                     f'grasp={result.grasp or "-"} failure={result.failure or "-"}')
+        if result.action != 'grasp' or result.grasp != want:
+            raise DemoError(f'the correction was not understood as a {want} grasp: '
+                            f'{result.failure_reason or result.action}')
+        drv.wait_for(lambda: drv.status and drv.status.active_grasp == want, 10.0,
+                     f'the {want} grasp to execute')
+        timeline.log(name, f'hand: {want} grasp executed (override); the pre-grasp image '
+                     'labelled')
+        open_hand(drv, timeline, name)
+    pred = first
     time.sleep(0.5)  # let the example reach the trainer's store
     res = drv.call(drv.retrain_client, drv.Retrain.Request(mode=1, newest=0), 120.0,
                    'retraining')
@@ -407,7 +419,8 @@ def session(drv, timeline, out_dir, seed):
                  'the new model')
     t_model = time.monotonic()
     timeline.log('classifier', f'hot-swapped to {drv.model_version}')
-    open_hand(drv, timeline, name)
+    drv.place(name, seed + 300)          # a pose none of the corrections labelled
+    timeline.log(name, 'placed in a new pose')
     drv.wait_for(lambda: drv.prediction and drv.prediction[0] > t_model
                  and drv.prediction[1].model_version == drv.model_version, 10.0,
                  'a prediction of the new model')
@@ -442,13 +455,17 @@ def main(argv=None):
     parser.add_argument('--out', default=os.path.join('out', 'demo'), help='output folder')
     parser.add_argument('--cache', default='', help='cache of images and the first model '
                         '(default: OUT/cache)')
-    parser.add_argument('--per-object', type=int, default=40, help='rendered images per '
+    parser.add_argument('--per-object', type=int, default=120, help='rendered images per '
                         'object for the first model')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--corrections', type=int, default=3, help='spoken corrections '
+                        '(each on another pose of the object) before the model adapts')
     parser.add_argument('--emg-data', default='', help='Myo recordings (default '
                         '$AMPH_DATA/libemg/myo_dataset)')
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     args = parser.parse_args(argv)
+    if args.corrections < 1 or args.per_object < 5:
+        parser.error('--corrections must be >= 1 and --per-object >= 5')
     from amph_control.bringup import command_line, Supervisor
     from amph_control.system_plan import plan, PlanError
     from amph_perception.emg.dataset import default_data_dir
@@ -480,7 +497,7 @@ def main(argv=None):
         timeline.log('bringup', f'{len(entries)} nodes started: '
                      + ', '.join(e.name for e in entries))
         drv = Driver(args.emg_data or default_data_dir())
-        rows, adaptation = session(drv, timeline, out_dir, args.seed)
+        rows, adaptation = session(drv, timeline, out_dir, args.seed, args.corrections)
         report = {'ok': True, 'rows': rows, 'adaptation': adaptation,
                   'timeline': timeline.rows, 'seconds': round(time.monotonic() - t0, 1)}
     except (DemoError, PlanError, OSError) as exc:
