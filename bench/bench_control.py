@@ -28,6 +28,8 @@ import sys
 import threading
 import time
 
+from amph_common.testing import wait_until
+
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -134,12 +136,7 @@ def ros_latencies(trials):
         threads.append(thread)
 
     def wait(condition, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.0005)
-        return True
+        return wait_until(condition, timeout, period=0.0005)
 
     def command(action, grasp=''):
         msg = HandCommand(action=action, grasp=grasp, source='bench')

@@ -43,6 +43,7 @@ import time
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from amph_common.testing import wait_until  # noqa: E402
 from bench_control import summary  # noqa: E402  (same statistics as the control bench)
 
 ONSET_GESTURES = ('fist', 'spread')          # the gesture node's default command map
@@ -194,12 +195,7 @@ class System:
     # ---------------------------------------------------------------- helpers
     @staticmethod
     def wait(condition, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.0005)
-        return True
+        return wait_until(condition, timeout, period=0.0005)
 
     def ready(self, timeout=60.0):
         """Every node discovered (the gesture node trains first) and setpoints flowing."""
