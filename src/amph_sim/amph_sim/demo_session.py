@@ -81,6 +81,18 @@ def _exe(package, name):
     return executable_path(package, name)
 
 
+def _vision_code_key():
+    """Fingerprint of the vision networks' code: a cached model of older code may not load."""
+    import hashlib
+    import amph_perception.vision as vision
+    digest = hashlib.sha256()
+    folder = os.path.dirname(vision.__file__)
+    for name in ('models.py', 'trainer.py', 'preprocess.py'):
+        with open(os.path.join(folder, name), 'rb') as stream:
+            digest.update(stream.read())
+    return digest.hexdigest()[:10]
+
+
 def prepare(cache, per_object, seed, timeline):
     """Render the images and train the first (six-object) model, reusing the cache."""
     render_dir = os.path.join(cache, f'render-{per_object}-{seed}')
@@ -103,7 +115,8 @@ def prepare(cache, per_object, seed, timeline):
                 if not name.startswith(NEW_OBJECT):
                     shutil.copy2(os.path.join(src, name), os.path.join(tmp, grasp, name))
         os.replace(tmp, six_dir)
-    model = os.path.join(cache, f'model-six-{per_object}-{seed}.safetensors')
+    model = os.path.join(cache, f'model-six-{per_object}-{seed}-{_vision_code_key()}'
+                                '.safetensors')
     if not os.path.exists(model):
         timeline.log('prepare', 'training the first grasp model on six objects (no banana)')
         out = _run([_exe('amph_perception', 'train'), '--data', six_dir, '--out', model,
