@@ -11,6 +11,7 @@ window are updated. Button presses publish from the Qt thread (rclpy publishers 
 call_async are safe to use from another thread than the one spinning).
 """
 
+import os
 import sys
 import threading
 import time
@@ -307,8 +308,37 @@ class OperatorGui:
             self.window.show_retrain(view)
 
 
+def display_error(environ=None, platform=None):
+    """Return why Qt could not open a screen here (one line), or None when it can.
+
+    Qt aborts the process when its platform plugin finds no display, so the node checks
+    first: xcb needs DISPLAY, wayland needs WAYLAND_DISPLAY; offscreen, eglfs, linuxfb
+    (a framebuffer touchscreen) and vnc need neither. Unset means xcb or wayland on Linux.
+    """
+    environ = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    if not platform.startswith('linux'):
+        return None
+    plugin = environ.get('QT_QPA_PLATFORM', '').split(':')[0].strip().lower()
+    has_x = bool(environ.get('DISPLAY'))
+    has_wayland = bool(environ.get('WAYLAND_DISPLAY'))
+    hint = ('set QT_QPA_PLATFORM=eglfs or linuxfb for a framebuffer touchscreen, '
+            'or offscreen to run without a screen')
+    if plugin == 'xcb' and not has_x:
+        return f'no display: QT_QPA_PLATFORM=xcb but DISPLAY is unset ({hint})'
+    if plugin.startswith('wayland') and not has_wayland:
+        return f'no display: QT_QPA_PLATFORM={plugin} but WAYLAND_DISPLAY is unset ({hint})'
+    if not plugin and not (has_x or has_wayland):
+        return f'no display: DISPLAY and WAYLAND_DISPLAY are unset ({hint})'
+    return None
+
+
 def main(args=None):
     """Run the GUI: `ros2 run amph_control gui [--ros-args -p fullscreen:=true]`."""
+    problem = display_error()
+    if problem:
+        print(f'gui: {problem}', file=sys.stderr)
+        return 1
     rclpy.init(args=args)
     app = QApplication.instance() or QApplication(sys.argv[:1])
     gui = OperatorGui()
@@ -332,4 +362,4 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
