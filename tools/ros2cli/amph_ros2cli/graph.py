@@ -94,6 +94,30 @@ def discover(node, spin_time):
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
+def add_list_arguments(parser, noun):
+    """Arguments shared by `ros2 topic list` and `ros2 service list` (noun: topic/service)."""
+    parser.add_argument('-t', '--show-types', action='store_true',
+                        help=f'Additionally show the {noun} type')
+    parser.add_argument('-c', f'--count-{noun}s', dest='count', action='store_true',
+                        help=f'Only display the number of {noun}s discovered')
+    parser.add_argument('-a', f'--include-hidden-{noun}s', dest='include_hidden',
+                        action='store_true', help=f'Consider hidden {noun}s as well')
+    add_spin_time(parser)
+
+
+def print_names_and_types(args, lookup):
+    """Print `lookup(node)`'s (name, types) pairs sorted, filtered and shaped by `args`."""
+    with cli_node(spin_time=args.spin_time) as node:
+        pairs = sorted(lookup(node))
+    pairs = [(n, t) for n, t in pairs if args.include_hidden or not is_hidden(n)]
+    if args.count:
+        print(len(pairs))
+        return 0
+    for name, types in pairs:
+        print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+    return 0
+
+
 def is_hidden(name):
     """ros2cli's rule: a name is hidden when one of its tokens starts with '_'."""
     return any(token.startswith(HIDDEN_PREFIX) for token in name.split('/'))
