@@ -162,6 +162,15 @@ def test_node_and_service_list(graph):
     assert '/ros2cli_test/fixture_node/get_parameters [rcl_interfaces/srv/GetParameters]' in lines
 
 
+def test_list_counts_match_the_lists(graph):
+    topics, n_topics, services, n_services = ros2_all(
+        ['topic', 'list', *SPIN], ['topic', 'list', '-c', *SPIN],
+        ['service', 'list', *SPIN], ['service', 'list', '--count-services', *SPIN])
+    for listed, counted in ((topics, n_topics), (services, n_services)):
+        assert counted.returncode == 0, counted.stderr
+        assert int(counted.stdout.strip()) == len(listed.stdout.split()) > 0
+
+
 def test_pub_once_reaches_the_subscriber_with_constants_and_stamp(graph):
     before = len(graph.commands)
     out = ros2('topic', 'pub', '--once', '/test/command', 'amph_msgs/HandCommand',
