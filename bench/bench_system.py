@@ -106,7 +106,7 @@ class System:
         self.commands = []             # (time.time(), action, source)
         self.echoes = []               # (time.time(), data)
         self.status = []               # (time.time(), state, active_grasp)
-        self.emg = []                  # (time.time(), sequence, stamp of the first sample)
+        self.emg = []                  # (time.time(), sequence, stamp of 1st sample, samples)
         self.executors, self.threads, self.nodes = [], [], []
         self._SingleThreadedExecutor = SingleThreadedExecutor
         self.supervisor = None
@@ -186,7 +186,8 @@ class System:
     def _on_emg(self, msg):
         with self.lock:
             self.emg.append((time.time(), int(msg.sequence),
-                             msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+                             msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                             len(msg.data) // max(1, int(msg.channel_count))))
 
     def _on_ping(self, msg):
         with self.lock:
@@ -283,7 +284,7 @@ class System:
         with self.lock:
             if not self.emg:
                 return None
-            _, sequence, stamp = self.emg[0]
+            _, sequence, stamp, _ = self.emg[0]
         return stamp - sequence / 200.0
 
     def pids(self):
@@ -407,7 +408,7 @@ def emg_latency(system, pairs):
         if decided is not None:
             # the chunk holding the window's last sample, as the probe received it
             last = int(round((decided[1] - t0) * rate))
-            chunk = next((t for t, seq, _ in chunks if seq <= last < seq + 5), None)
+            chunk = next((t for t, seq, _, n in chunks if seq <= last < seq + n), None)
         rows.append({'gesture': g, 'onset_s': round(onset - t0, 3),
                      'total_s': None if change is None else change - onset,
                      'window_s': None if decided is None else decided[1] - onset,

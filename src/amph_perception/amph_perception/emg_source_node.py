@@ -3,11 +3,14 @@
     ros2 run amph_perception emg_source --ros-args -p source:=replay
         -p script:="rest:2,fist:1.5,rest:2,spread:1.5"   (one line)
 
-Publishes amph_msgs/EmgSamples in chunks of `chunk_size` samples, paced in real time at the
-source's rate (200 Hz); the header stamp is the first sample's time and `sequence` the
-first sample's index since the start.
+Publishes amph_msgs/EmgSamples in chunks of `chunk_size` samples (default 2, what a Myo
+armband sends per BLE notification: one message every 10 ms at 200 Hz), paced in real time
+at the source's rate by a thread of its own: a chunk leaves as soon as its last sample's time
+has come, never before. The header stamp is the first sample's time and `sequence` the first
+sample's index since the start. A Myo's packets are published as they arrive.
 """
 
+import threading
 import time
 
 from amph_common.node_main import run_node
@@ -19,7 +22,8 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 
 from amph_perception.emg.dataset import default_data_dir
-from amph_perception.emg.sources import MyoSource, ReplaySource, SyntheticSource
+from amph_perception.emg.sources import (ChunkPacer, MYO_SAMPLES_PER_PACKET, MyoSource,
+                                         ReplaySource, SyntheticSource)
 
 DEFAULT_SCRIPT = 'rest:2,fist:1.5,rest:2,spread:1.5'
 
@@ -42,7 +46,7 @@ class EmgSourceNode(Node):
     """Pace a source in real time and publish its samples in chunks."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, open the source and start the publishing timer."""
+        """Declare parameters, open the source and start the pacing thread."""
         super().__init__('emg_source', **kwargs)
 
         def param(name, default, text):
@@ -58,12 +62,15 @@ class EmgSourceNode(Node):
         seed = param('seed', 0, 'synthetic: random seed')
         rotation = param('rotation', 0, 'synthetic: armband rotation in electrodes')
         address = param('myo_address', '', 'myo: BLE address or empty for the first Myo')
-        self.chunk = int(param('chunk_size', 5, 'samples per message (5 = 25 ms at 200 Hz)'))
+        self.chunk = int(param('chunk_size', MYO_SAMPLES_PER_PACKET,
+                               'samples per message; 2 = a Myo BLE notification (10 ms at '
+                               '200 Hz); a chunk leaves at its last sample\'s time'))
         self.frame_id = param('frame_id', 'emg_armband', 'frame_id of the messages')
         topic = param('topic', '/emg/raw', 'output topic')
         if self.chunk < 1:
-            self.get_logger().error(f'chunk_size must be >= 1 (got {self.chunk}); using 5')
-            self.chunk = 5
+            self.get_logger().error(f'chunk_size must be >= 1 (got {self.chunk}); using '
+                                    f'{MYO_SAMPLES_PER_PACKET}')
+            self.chunk = MYO_SAMPLES_PER_PACKET
         self.pub = self.create_publisher(EmgSamples, topic, qos_profile_sensor_data)
         self.source = None
         try:
@@ -74,34 +81,43 @@ class EmgSourceNode(Node):
             return
         self.rate = self.source.sample_rate_hz
         self.sent = 0
-        self._t0 = None
         self._t0_stamp = None
-        self.timer = self.create_timer(1.0 / self.rate, self._tick)   # chunks go out on time
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='emg_pacing', daemon=True)
+        self._thread.start()
         self.get_logger().info(f'{kind} EMG source on {topic}: {self.rate:g} Hz, '
                                f'{self.chunk} samples per message')
 
     def _report(self, kind, text):
         self.get_logger().warning(f'{kind}: {text}', throttle_duration_sec=5.0)
 
-    def _tick(self):
-        now = time.monotonic()
-        if self._t0 is None:
-            self._t0 = now
-            self._t0_stamp = self.get_clock().now().nanoseconds
-        if isinstance(self.source, MyoSource):
-            rows = self.source.read(1 << 16)
-            for i in range(0, len(rows), self.chunk):
-                self._publish(rows[i:i + self.chunk])
-            return
-        due = int((now - self._t0) * self.rate) - self.sent
-        while due >= self.chunk:
-            rows = self.source.read(self.chunk)
-            if len(rows) == 0:
-                if self.source.finished:
-                    self.get_logger().info('script finished', once=True)
-                return
-            self._publish(rows)
-            due -= len(rows)
+    def _run(self):
+        """Pacing thread: publish each chunk at its last sample's time (or a Myo's packets)."""
+        self._t0_stamp = self.get_clock().now().nanoseconds
+        pacer = ChunkPacer(self.rate, self.chunk, t0=time.monotonic())
+        try:
+            while not self._stop.is_set():
+                if isinstance(self.source, MyoSource):
+                    if self.source.wait(0.1):
+                        rows = self.source.read(1 << 16)
+                        for i in range(0, len(rows), self.chunk):
+                            self._publish(rows[i:i + self.chunk])
+                    continue
+                wait = pacer.ready_at(self.sent) - time.monotonic()
+                if wait > 0:
+                    self._stop.wait(wait)
+                    continue
+                for _ in range(pacer.ready(self.sent, time.monotonic())):
+                    rows = self.source.read(self.chunk)
+                    if len(rows) == 0:
+                        if self.source.finished:
+                            self.get_logger().info('script finished')
+                            return
+                        break
+                    self._publish(rows)
+        except Exception as exc:  # noqa: BLE001 - shutdown while publishing ends the thread
+            if not self._stop.is_set() and self.context.ok():
+                self.get_logger().error(f'emg source stopped: {type(exc).__name__}: {exc}')
 
     def _publish(self, rows):
         rows = np.asarray(rows, dtype=np.float32)
@@ -117,8 +133,11 @@ class EmgSourceNode(Node):
         self.sent += len(rows)
 
     def destroy_node(self):
-        """Release the source."""
+        """Stop the pacing thread and release the source."""
         if self.source is not None:
+            if hasattr(self, '_stop'):
+                self._stop.set()
+                self._thread.join(timeout=2.0)
             self.source.close()
         super().destroy_node()
 

@@ -9,7 +9,7 @@ emg_source:
     seed: 0                     # synthetic
     rotation: 0                 # synthetic: armband rotation in electrodes
     myo_address: ''             # myo: BLE address; '' = first Myo found (needs pip install pymyo)
-    chunk_size: 5               # samples per /emg/raw message (25 ms at 200 Hz)
+    chunk_size: 2               # samples per /emg/raw message: a Myo BLE packet (10 ms at 200 Hz)
 
 gesture:
   ros__parameters:

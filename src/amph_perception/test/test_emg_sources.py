@@ -174,3 +174,23 @@ def test_myo_source_without_armband_is_a_clear_error(monkeypatch):
     _fake_ble(monkeypatch, found=False)
     with pytest.raises(RuntimeError, match='no Myo armband: .*not found'):
         sources.MyoSource(address='AA:BB', timeout_s=5.0)
+
+
+def test_chunk_pacer_never_sends_a_sample_before_its_time():
+    from amph_perception.emg.sources import ChunkPacer, MYO_SAMPLES_PER_PACKET
+    assert MYO_SAMPLES_PER_PACKET == 2
+    pacer = ChunkPacer(200.0, 2, t0=10.0)
+    # samples 0 and 1 are taken at 10.000 and 10.005: their packet leaves at 10.005
+    assert pacer.ready_at(0) == pytest.approx(10.005)
+    assert pacer.ready(0, 10.0049) == 0
+    assert pacer.ready(0, 10.005) == 1
+    assert pacer.ready(2, 10.0149) == 0 and pacer.ready(2, 10.015) == 1
+    # late: every whole chunk whose last sample has been taken, none beyond
+    assert pacer.ready(0, 10.0999) == 10
+    for now in np.linspace(10.0, 11.0, 333):
+        n = pacer.ready(0, now)
+        assert pacer.sample_time(2 * n - 1) <= now + 1e-9
+    with pytest.raises(ValueError):
+        ChunkPacer(200.0, 0)
+    with pytest.raises(ValueError):
+        ChunkPacer(float('nan'), 2)

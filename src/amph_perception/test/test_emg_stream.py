@@ -140,3 +140,20 @@ def test_tracker_commands_on_transition_only():
 def test_bad_command_maps(text):
     with pytest.raises(ValueError):
         parse_command_map(text)
+
+
+def test_windows_ending_inside_a_chunk_are_decided_at_its_end(model):
+    """Myo packets of 2 samples, a 5-sample grid: decide on the newest sample, 1 per 5."""
+    train = SyntheticSource('rest:3,fist:3', seed=1, loop=False)
+    labels = np.array(train.labels)
+    fine = GestureModel(increment=5).fit({g: train.samples[labels == g]
+                                          for g in ('rest', 'fist')})
+    src = SyntheticSource('rest:1,fist:2', seed=5, loop=False)
+    one = feed(StreamDecoder(fine), src.samples, chunk=1)
+    two = feed(StreamDecoder(fine), src.samples, chunk=2)
+    assert any(round(d.stamp * 200) % 2 == 0 for d in one)   # the grid falls mid-packet
+    ends = [round(d.stamp * 200) for d in two]
+    assert all(e % 2 == 1 for e in ends)                 # always a packet's last sample
+    assert abs(len(two) - len(one)) <= 1                 # same decision rate
+    grid = [round(d.stamp * 200) for d in one]
+    assert all(0 <= e - g <= 1 for e, g in zip(ends, grid))   # at most one sample later

@@ -2,7 +2,7 @@
 
 Every source yields (n, 8) blocks of samples at its nominal rate through `read(n)` and
 knows the ground-truth gesture of every sample it made (`labels`), for tests and benches.
-Pacing in real time is the node's job.
+Pacing in real time is the node's job; `ChunkPacer` says when a chunk may leave.
 """
 
 import threading
@@ -13,6 +13,41 @@ import numpy as np
 from amph_perception.emg.dataset import load_recordings, SAMPLE_RATE_HZ
 
 KNOWN = ('rest', 'fist', 'spread', 'wave_in', 'wave_out', 'tap')
+
+#: Samples per BLE notification of a Myo armband in raw EMG mode (one every 10 ms at 200 Hz).
+MYO_SAMPLES_PER_PACKET = 2
+
+
+class ChunkPacer:
+    """When each chunk of a replayed or synthetic stream may leave, in real time.
+
+    Sample k of a stream started at `t0` (monotonic seconds) is taken at t0 + k / rate. A
+    chunk holding samples [sent, sent + chunk) is ready at its last sample's time, never
+    earlier: that is what an armband notifying `chunk` samples per packet can do at best
+    (the Myo: 2 samples per BLE packet, so packets every 10 ms at 200 Hz).
+    """
+
+    def __init__(self, rate_hz, chunk=MYO_SAMPLES_PER_PACKET, t0=0.0):
+        """Set the rate (Hz), the samples per chunk (>= 1) and the time of sample 0."""
+        rate_hz, chunk = float(rate_hz), int(chunk)
+        if not np.isfinite(rate_hz) or rate_hz <= 0:
+            raise ValueError(f'sample rate must be > 0 (got {rate_hz})')
+        if chunk < 1:
+            raise ValueError(f'chunk size must be >= 1 (got {chunk})')
+        self.rate, self.chunk, self.t0 = rate_hz, chunk, float(t0)
+
+    def sample_time(self, k):
+        """Return the time at which sample k was taken."""
+        return self.t0 + k / self.rate
+
+    def ready_at(self, sent):
+        """Return the time the chunk starting at sample `sent` may leave."""
+        return self.sample_time(sent + self.chunk - 1)
+
+    def ready(self, sent, now):
+        """Return how many whole chunks starting at `sent` may leave at `now`."""
+        taken = int(np.floor((now - self.t0) * self.rate + 1e-9)) + 1    # samples 0..k taken
+        return max(0, (taken - sent) // self.chunk)
 
 
 def parse_script(text):
@@ -198,7 +233,7 @@ class MyoSource:
         self.address = address
         self.report = report or (lambda kind, text: None)
         self.integrity = SampleIntegrity(self.sample_rate_hz, report=self.report)
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._queue = []
         self._error = None
         self._stop = threading.Event()
@@ -250,6 +285,12 @@ class MyoSource:
         if len(rows):
             with self._lock:
                 self._queue.extend(rows)
+                self._lock.notify_all()
+
+    def wait(self, timeout):
+        """Block until samples are queued or `timeout` seconds passed; True if any are."""
+        with self._lock:
+            return self._lock.wait_for(lambda: bool(self._queue), timeout)
 
     def read(self, n):
         """Return up to n queued samples (n, 8)."""
@@ -260,6 +301,8 @@ class MyoSource:
     def close(self):
         """Stop the BLE client."""
         self._stop.set()
+        with self._lock:
+            self._lock.notify_all()
 
 
 class SampleIntegrity:

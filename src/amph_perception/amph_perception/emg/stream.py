@@ -155,14 +155,26 @@ class StreamDecoder:
         if saturated.any():
             self._problem('saturated', f'{int(saturated.sum())} saturated samples skipped')
         mdl = self.model
-        for i in np.nonzero(good)[0]:
+        idx = np.nonzero(good)[0]
+        deferred = None
+        for pos, i in enumerate(idx):
             self._buf.append(data[i])
             self._since += 1
-            self._last_stamp = stamp + i * period
-            if len(self._buf) == mdl.window and self._since >= mdl.increment:
-                self._since = 0
-                self._timed_out = False
-                out.append(self._decide(self._last_stamp))
+            if len(self._buf) < mdl.window or self._since < mdl.increment:
+                continue
+            remaining = len(idx) - 1 - pos
+            if remaining and (deferred is not None or remaining < mdl.increment):
+                # the chunk's last window ends inside it: decide at the chunk's end on
+                # the newer samples that came with it (they are here already); the grid
+                # carries the samples past its nominal end, keeping one per increment
+                deferred = pos if deferred is None else deferred
+                continue
+            self._since = 0 if deferred is None else pos - deferred
+            deferred = None
+            self._timed_out = False
+            out.append(self._decide(stamp + i * period))
+        if len(idx):
+            self._last_stamp = stamp + idx[-1] * period
         return out
 
     def _decide(self, stamp):
