@@ -93,6 +93,23 @@ def test_stop_halts_the_real_motors_mid_grasp_and_open_resumes(system):
     assert system.wait(lambda: system.controller.core.state == 'open')
 
 
+def test_stop_during_the_thumb_pre_shape_halts_before_any_finger_flexes(system):
+    system.command(HandCommand.GRASP, 'tripod')            # thumb rotation 1.5 rad first
+    assert system.wait(lambda: 'pre-shaping' in system.controller.core.message)
+    assert system.wait(lambda: system.angles()[5] > 0.3)
+    assert max(system.angles()[:5]) < 0.05                # fingers still open
+    system.command(HandCommand.STOP)
+    assert system.wait(lambda: system.controller.core.state == 'stopped')
+    assert system.wait(lambda: system.hand.outputs() == [0.0] * 6, timeout=1.0)
+    assert system.wait(lambda: all(abs(m.speed) < 1e-3 for m in system.hand.models))
+    time.sleep(0.4)
+    angles = system.angles()
+    assert max(angles[:5]) < 0.05 and angles[5] < 1.45    # it never went on to flex
+    system.command(HandCommand.GRASP, 'tripod')            # resumes: pre-shape, then flex
+    assert system.wait(lambda: near(system.angles(), TABLE['tripod'].targets, 0.05))
+    assert system.wait(lambda: system.controller.core.state == 'holding')
+
+
 def test_power_down_opens_then_the_driver_turns_the_motors_off(system):
     system.command(HandCommand.GRASP, 'hook')
     assert system.wait(lambda: system.controller.core.state == 'holding')

@@ -11,6 +11,12 @@ States (the HandStatus constants)::
     any ──POWER_DOWN──▶ powering_down ──arrived at zero──▶ powered_down (motors off)
     powered_down ──OPEN / CLOSE / GRASP──▶ motors on again
 
+A grasp first pre-shapes (the table's GraspSequence): the thumb rotation ramps to the
+grasp's opposition while the fingers stay where they are; once it is measured within the
+sequence's tolerance (or its timeout after the setpoint got there, or at once without fresh
+measurements) every motor ramps to the posture. The state is `grasping` throughout (the
+message says which phase); STOP and POWER_DOWN pre-empt either phase.
+
 Opening and powering down end when the motors are measured within `settle_tolerance_rad`
 of the open posture (or `settle_timeout_s` after the setpoints got there, so a stuck finger
 cannot keep the motors on): POWER_DOWN disables the motors only once the hand is open.
@@ -96,6 +102,10 @@ class HandController:
         self.settle_tolerance_rad = float(settle_tolerance_rad)
         self.settle_timeout_s = float(settle_timeout_s)
         self._arrived_at = None        # when the ramp reached the target (opening, powering down)
+        self._phases = []              # grasp phases still to come (the posture)
+        self._grasp_message = ''
+        self._rates_for = None         # (target, speed) the per-motor ramp rates are for
+        self._rates = []
 
         open_posture = table[OPEN_POSTURE]
         self.setpoints = list(open_posture.targets)
@@ -263,15 +273,29 @@ class HandController:
 
     def _grasp(self, grasp, source, message):
         self.last_used = grasp
-        self._move(grasp, GRASPING, grasp, source, message)
+        phases = self.table.sequence.phases(
+            self.setpoints, self.table.clamp(self.table[grasp].targets))
+        self._grasp_message = message
+        self._move(grasp, GRASPING, grasp, source,
+                   f'{message}: pre-shaping the thumb' if len(phases) > 1 else message)
+        self.target, self._phases = phases[0], phases[1:]
 
     def _move(self, posture_name, state, active_grasp, source, message):
         self._arrived_at = None
+        self._phases = []
         posture = self.table[posture_name]
         self.target = self.table.clamp(posture.targets)
         self.speed = posture.speed
         self._set(state=state, message=message, source=source, active_grasp=active_grasp,
                   motors_enabled=True)
+
+    def _preshaped(self, now):
+        """Return True once the pre-shape phase may end (measured there, or timed out)."""
+        if self._arrived_at is None:
+            self._arrived_at = now
+        if not self._fresh(now) or now - self._arrived_at >= self.table.sequence.timeout_s:
+            return True
+        return self.table.sequence.preshaped(self.measured, self.target)
 
     def _stop(self, source, now):
         self.waiting_until = None
@@ -282,6 +306,7 @@ class HandController:
         where = self.table.clamp(self.measured) if fresh else tuple(self.setpoints)
         self.setpoints = list(where)
         self.target = tuple(where)
+        self._phases = []
         self._set(state=STOPPED, source=source, message=f'stopped ({source})')
         return None
 
@@ -319,11 +344,22 @@ class HandController:
             self._set(message=f'no confident prediction within {self.wait_timeout_s:g} s: '
                       'not closing')
         if self.state != STOPPED and self.state != POWERED_DOWN:
-            limit = self.speed * dt
-            self.setpoints = [s + max(-limit, min(limit, t - s))
-                              for s, t in zip(self.setpoints, self.target)]
+            if self._rates_for != (self.target, self.speed):
+                # Coordinated ramp: every motor arrives together, the farthest at `speed`.
+                self._rates_for = (self.target, self.speed)
+                distances = [abs(t - s) for s, t in zip(self.setpoints, self.target)]
+                longest = max(distances) or 1.0
+                self._rates = [self.speed * d / longest for d in distances]
+            self.setpoints = [t if abs(t - s) <= r * dt else s + math.copysign(r * dt, t - s)
+                              for s, t, r in zip(self.setpoints, self.target, self._rates)]
             if self._arrived():
-                if self.state == GRASPING:
+                self.setpoints = list(self.target)
+                if self.state == GRASPING and self._phases:
+                    if self._preshaped(now):
+                        self._arrived_at = None
+                        self.target = self._phases.pop(0)
+                        self._set(message=f'{self._grasp_message}: closing')
+                elif self.state == GRASPING:
                     self._set(state=HOLDING, message=f'holding ({self.active_grasp})')
                 elif self.state == OPENING and self._settled(now):
                     self._set(state=OPEN, message='hand open')

@@ -2,6 +2,12 @@
 
 Plain Python, no rclpy. The table ships as share/amph_control/config/postures.yaml; the
 simulator's grasp trials and the hand controller both read it through load_postures().
+
+A grasp executes as a sequence (the table's `sequence` entry, GraspSequence): first the
+pre-shape motors (the thumb rotation: opposition) move to the grasp's values while the
+other motors stay where they are, then, once those are measured within `tolerance_rad` of
+their targets (or `timeout_s` after their setpoints got there), every motor ramps to the
+posture. The hand controller runs it; the simulator's grasp trials run the controller.
 """
 
 from dataclasses import dataclass
@@ -31,12 +37,41 @@ class Posture:
     speed: float
 
 
+@dataclass(frozen=True)
+class GraspSequence:
+    """How a grasp is executed: pre-shape motors first, then the whole posture."""
+
+    preshape: tuple = ('thumb_rotation',)
+    tolerance_rad: float = 0.1
+    timeout_s: float = 0.5
+
+    def phases(self, start, targets):
+        """Return the target vectors to ramp through, in order, from setpoints `start`.
+
+        The pre-shape phase (the pre-shape motors at their targets, the others where they
+        are) is left out when the pre-shape motors are already within tolerance.
+        """
+        targets = tuple(targets)
+        moved = [MOTOR_NAMES.index(m) for m in self.preshape]
+        if all(abs(start[i] - targets[i]) <= self.tolerance_rad for i in moved):
+            return [targets]
+        first = tuple(targets[i] if i in moved else float(start[i])
+                      for i in range(len(MOTOR_NAMES)))
+        return [first, targets]
+
+    def preshaped(self, measured, targets):
+        """Return True when the measured pre-shape motors are within tolerance."""
+        return all(abs(measured[i] - targets[i]) <= self.tolerance_rad
+                   for i in (MOTOR_NAMES.index(m) for m in self.preshape))
+
+
 class PostureTable:
     """The validated table: every grasp and `open` present, targets within limits."""
 
-    def __init__(self, postures, limits):
+    def __init__(self, postures, limits, sequence=None):
         self.postures = dict(postures)
         self.limits = dict(limits)
+        self.sequence = sequence or GraspSequence()
 
     def __getitem__(self, name):
         key = str(name).strip().lower()
@@ -134,4 +169,26 @@ def parse_postures(data, source='<table>'):
             raise PostureError(f'{source}: {name}.speed must be a number > 0')
         postures[str(name).lower()] = Posture(str(name).lower(),
                                               tuple(float(v) for v in targets), float(speed))
-    return PostureTable(postures, limits)
+    return PostureTable(postures, limits, _parse_sequence(data.get('sequence'), source))
+
+
+def _parse_sequence(raw, source):
+    """Validate the optional `sequence` entry (default: GraspSequence())."""
+    if raw is None:
+        return GraspSequence()
+    if not isinstance(raw, dict):
+        raise PostureError(f'{source}: sequence must be a mapping with preshape, '
+                           'tolerance_rad, timeout_s')
+    default = GraspSequence()
+    preshape = raw.get('preshape', list(default.preshape))
+    if (not isinstance(preshape, (list, tuple))
+            or not all(isinstance(m, str) and m in MOTOR_NAMES for m in preshape)):
+        raise PostureError(f'{source}: sequence.preshape must list motors of '
+                           f'{list(MOTOR_NAMES)}')
+    values = {}
+    for key in ('tolerance_rad', 'timeout_s'):
+        value = raw.get(key, getattr(default, key))
+        if not _is_number(value) or not (math.isfinite(value) and value >= 0):
+            raise PostureError(f'{source}: sequence.{key} must be a number >= 0')
+        values[key] = float(value)
+    return GraspSequence(tuple(preshape), **values)

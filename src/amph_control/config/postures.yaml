@@ -6,6 +6,13 @@
 # wound on the spool = more flexion. Thumb rotation: 0 = thumb beside the index (lateral),
 # larger = rotated into opposition.
 # speed: how fast setpoints ramp towards the targets, in rad/s of motor angle.
+#
+# sequence: how a grasp executes. First the `preshape` motors (the thumb rotation) ramp to
+# the grasp's values while the others stay where they are, as a wearer pre-shapes the hand
+# before reaching; once those are measured within tolerance_rad of their targets (or
+# timeout_s after their setpoints got there, so a blocked thumb cannot stall the grasp),
+# every motor ramps to the posture. Skipped when the thumb is already there. Open and
+# power down move every motor at once.
 motors: [thumb_flex, index_flex, middle_flex, ring_flex, little_flex, thumb_rotation]
 limits:
   thumb_flex:     [0.0, 7.0]
@@ -14,6 +21,10 @@ limits:
   ring_flex:      [0.0, 7.0]
   little_flex:    [0.0, 7.0]
   thumb_rotation: [0.0, 1.6]
+sequence:
+  preshape: [thumb_rotation]
+  tolerance_rad: 0.03
+  timeout_s: 1.0
 postures:
   open:        {targets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], speed: 12.0}
   cylindrical: {targets: [3.0, 7.0, 7.0, 7.0, 7.0, 0.8], speed: 8.0}

@@ -44,8 +44,11 @@ def test_grasp_ramps_at_the_posture_speed_then_holds(grasp):
         assert max(abs(c - p) for c, p in zip(current, previous)) <= posture.speed * 0.01 + 1e-9
         previous = current
         assert now < 5.0
-    expected = max(posture.targets) / posture.speed
-    assert now == pytest.approx(expected, abs=0.02)
+    # Without motor measurements the pre-shape ends as soon as its ramp arrives.
+    rotation = posture.targets[-1]
+    preshape = rotation / posture.speed if rotation > TABLE.sequence.tolerance_rad else 0.0
+    expected = preshape + max(posture.targets[:-1]) / posture.speed
+    assert now == pytest.approx(expected, abs=0.03)
     assert ctrl.status().state == hc.HOLDING
     assert ctrl.step(now + 0.1) == posture.targets
 
@@ -323,3 +326,76 @@ def test_opening_ends_when_measured_open():
     ctrl.set_measured((0.0,) * 6, now)
     ctrl.step(now + 0.02)
     assert ctrl.status().state == hc.OPEN
+
+
+def test_a_grasp_turns_the_thumb_first_and_flexes_once_it_is_measured_there():
+    ctrl = controller()
+    posture = TABLE['pinch']
+    ctrl.set_measured((0.0,) * 6, now=0.0)
+    ctrl.command('grasp', 'pinch', 'gui', now=0.0)
+    assert 'pre-shaping' in ctrl.status().message
+    now, measured = 0.0, [0.0] * 6
+    while now < 0.4:                  # the thumb's setpoint gets there at 0.25 s
+        now += 0.01
+        setpoints = ctrl.step(now)
+        assert setpoints[:5] == (0.0,) * 5            # no finger flexes yet
+        measured[5] = max(0.0, setpoints[5] - 0.3)    # the motor lags 0.3 rad behind
+        ctrl.set_measured(measured, now)
+    assert setpoints[5] == posture.targets[5] and ctrl.state == hc.GRASPING
+    measured[5] = posture.targets[5] - TABLE.sequence.tolerance_rad / 2   # there: flex
+    ctrl.set_measured(measured, now)
+    ctrl.step(now + 0.01)
+    assert 'closing' in ctrl.status().message
+    setpoints = ctrl.step(now + 0.11)
+    assert setpoints[1] == pytest.approx(posture.speed * 0.1, abs=1e-6)
+    assert setpoints[0] > 0.0
+
+
+def test_a_blocked_thumb_flexes_the_fingers_after_the_pre_shape_timeout():
+    ctrl = controller()
+    ctrl.set_measured((0.0,) * 6, now=0.0)
+    ctrl.command('grasp', 'tripod', 'gui', now=0.0)
+    now = 0.0
+    while ctrl.step(now)[1] == 0.0:
+        now += 0.01
+        ctrl.set_measured((0.0,) * 6, now)           # the thumb never moves
+        assert now < 2.0
+    arrived = TABLE['tripod'].targets[5] / TABLE['tripod'].speed
+    assert now == pytest.approx(arrived + TABLE.sequence.timeout_s, abs=0.03)
+
+
+def test_a_grasp_with_the_thumb_already_there_flexes_at_once():
+    ctrl = controller()
+    ctrl.command('grasp', 'hook', 'gui', now=0.0)     # hook: no opposition
+    assert 'pre-shaping' not in ctrl.status().message
+    assert ctrl.step(0.1)[1] == pytest.approx(TABLE['hook'].speed * 0.1)
+
+
+@pytest.mark.parametrize('action', ['stop', 'power_down', 'open'])
+def test_stop_power_down_and_open_pre_empt_the_pre_shape(action):
+    ctrl = controller()
+    ctrl.set_measured((0.0,) * 6, now=0.0)
+    ctrl.command('grasp', 'cylindrical', 'gui', now=0.0)
+    now = run(ctrl, 0.0, 0.06)
+    ctrl.set_measured(ctrl.step(now), now)
+    ctrl.command(action, source='test', now=now)
+    later = run(ctrl, now, 2.0)
+    setpoints = ctrl.step(later)
+    assert setpoints[:5] == (0.0,) * 5                # the fingers never flexed
+    if action == 'stop':
+        assert ctrl.state == hc.STOPPED and 0.0 < setpoints[5] < 0.8
+    else:
+        assert setpoints == TABLE['open'].targets
+
+
+def test_sequence_entry_is_validated():
+    from amph_control.postures import parse_postures, PostureError
+    import yaml
+    from amph_control.postures import default_path
+    data = yaml.safe_load(open(default_path(), encoding='utf-8'))
+    for bad in ({'preshape': ['elbow']}, {'timeout_s': -1}, {'tolerance_rad': 'x'}, [1]):
+        data['sequence'] = bad
+        with pytest.raises(PostureError, match='sequence'):
+            parse_postures(data)
+    del data['sequence']
+    assert parse_postures(data).sequence.preshape == ('thumb_rotation',)
