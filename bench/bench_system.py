@@ -48,6 +48,7 @@ from bench_control import summary  # noqa: E402  (same statistics as the control
 
 ONSET_GESTURES = ('fist', 'spread')          # the gesture node's default command map
 SENTENCES = ('perform a tripod grasp', 'open the hand')
+GRASPS = ('cylindrical', 'spherical', 'hook', 'lateral', 'pinch', 'tripod')
 
 
 def machine():
@@ -498,6 +499,14 @@ def stored_examples(folder):
     return out
 
 
+def stored_keys(folder):
+    """(example stamp, image stamp) of every stored example, one per PNG (duplicates kept)."""
+    from amph_perception.vision.dataset import example_key, list_examples
+    if not os.path.isdir(folder):
+        return []
+    return [example_key(e.meta) for e in list_examples(folder)]
+
+
 def soak(minutes, log_path, settle_s=15.0, kill=''):
     """Nodes as processes (Supervisor); probe in this process; RSS and latency over time."""
     import rclpy
@@ -511,7 +520,8 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
     from amph_common.testing import isolate_ros_domain
     from amph_control.bringup import command_line, Supervisor
     from amph_control.system_plan import NodeEntry, plan
-    from amph_msgs.msg import EmgSamples, GraspExample, HandCommand
+    from amph_msgs.msg import EmgSamples, GraspExample, GraspLabel, HandCommand
+    from amph_perception.vision.ros_convert import stamp_ns
 
     isolate_ros_domain()                 # the children inherit ROS_DOMAIN_ID / localhost
     names = ['simulator', 'example_collector', 'dataset_recorder', 'emg_source', 'gesture',
@@ -546,7 +556,7 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
     probe = Node('bench_system_soak', context=context)
     lock = threading.Lock()
     ev = {'setpoints': [], 'camera_age': [], 'emg_age': [], 'frames': 0, 'chunks': 0,
-          'examples': 0, 'commands': []}
+          'examples': 0, 'commands': [], 'example_keys': []}
 
     def now_s():
         return time.time()
@@ -576,6 +586,8 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
     def on_example(msg):
         with lock:
             ev['examples'] += 1
+            ev['example_keys'].append((stamp_ns(msg.header.stamp),
+                                       stamp_ns(msg.image.header.stamp)))
 
     def on_command(msg):
         with lock:
@@ -589,6 +601,10 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
     probe.create_subscription(EmgSamples, '/emg/raw', on_emg, qos_profile_sensor_data)
     cmd_pub = probe.create_publisher(HandCommand, '/hand/command', qos)
     text_pub = probe.create_publisher(String, '/nlu/text', qos)
+    label_pub = probe.create_publisher(GraspLabel, '/grasp/label', qos)
+
+    def send_label(k):
+        label_pub.publish(GraspLabel(grasp=GRASPS[k % len(GRASPS)], source='bench'))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -618,10 +634,12 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
             if victims and len(kills) < len(victims) and time.monotonic() >= kill_at[
                     len(kills)]:
                 kills.append(kill_and_restart(sup, victims[len(kills)], probe, ev, lock,
-                                              dataset, t_start, cmd_pub))
+                                              dataset, t_start, cmd_pub, send_label))
                 continue
             kind, what = cycle[i % len(cycle)]
             i += 1
+            if i % 5 == 0:
+                send_label(i // 5)              # an example every 5 s (the current frame)
             with lock:
                 ref = ev['setpoints'][-1][1] if ev['setpoints'] else None
             start = now_s()
@@ -690,12 +708,15 @@ def soak(minutes, log_path, settle_s=15.0, kill=''):
     return out
 
 
-def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, quiet_s=3.0):
+def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, send_label,
+                     quiet_s=3.0):
     """SIGKILL one node, restart it after 2 s; the others live, no stale move, no loss.
 
     The hand controller is killed 0.1 s into a grasp the bench commanded: its restarted
     process must not resume that (stale) grasp, i.e. no setpoint may rise before the next
-    command it receives (EMG commands keep coming from the replayed stream).
+    command it receives (EMG commands keep coming from the replayed stream). While the
+    dataset recorder is down three frames are labelled: the restarted recorder must store
+    them (from the collector's transient-local history) and nothing twice.
     """
     import signal
     from amph_msgs.msg import HandCommand
@@ -717,9 +738,15 @@ def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, quie
     os.killpg(sup.procs[name].pid, signal.SIGKILL)
     alive_during = True
     deadline = time.monotonic() + 2.0
+    labels_at = [0.3, 0.9, 1.5] if name == 'dataset_recorder' else []
+    sent_down = 0
     while time.monotonic() < deadline:
         alive_during &= all(sup.procs[n].poll() is None for n in others)
-        time.sleep(0.1)
+        if labels_at and time.monotonic() >= deadline - 2.0 + labels_at[0]:
+            labels_at.pop(0)
+            send_label(100 + sent_down)
+            sent_down += 1
+        time.sleep(0.05)
     code = sup.procs[name].poll()
     sup.start(name)
     t_restart = time.time()
@@ -747,6 +774,18 @@ def kill_and_restart(sup, name, probe, ev, lock, dataset, t_start, cmd_pub, quie
         out['setpoints_before_next_command'] = len(fresh)
         out['rose_before_next_command (stale move)'] = any(
             b[j] > a[j] + 1e-9 for a, b in zip(fresh, fresh[1:]) for j in range(len(a)))
+    if name == 'dataset_recorder':
+        with lock:
+            published = list(ev['example_keys'])
+        wait_until(lambda: set(published) <= set(stored_keys(dataset)), 20.0, period=0.2)
+        keys = stored_keys(dataset)
+        with lock:
+            down = [k for k in ev['example_keys'] if t_kill * 1e9 <= k[0] <= t_restart * 1e9]
+        out['labels_sent_while_down'] = sent_down
+        out['examples_published_while_down'] = len(down)
+        out['examples_published_total'] = len(published)
+        out['examples_missing_on_disk'] = len(set(published) - set(keys))
+        out['examples_stored_twice'] = len(keys) - len(set(keys))
     after = stored_examples(dataset)
     out['examples_stored_before'] = len(before)
     out['examples_lost'] = len(before - after)

@@ -4,6 +4,9 @@ Runs beside the camera. Frames (/camera/image_raw) and predictions (/grasp/predi
 buffered by image stamp; a CLOSE on /hand/command is a grasp decision (the hand closes with
 the classifier's grasp) and pins the newest predicted frame. A label with a zero stamp then
 labels that frame while the decision is recent (decision_window), else the current frame.
+
+/grasp/example is reliable + transient local with a history of `history_depth` examples: a
+dataset recorder that restarts receives the ones it missed (and skips those it has).
 """
 
 from amph_common import GRASPS
@@ -11,7 +14,8 @@ from amph_common.node_main import run_node
 from amph_msgs.msg import GraspExample, GraspLabel, GraspPrediction, HandCommand
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
+                       ReliabilityPolicy)
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
@@ -34,11 +38,16 @@ class ExampleCollectorNode(Node):
                        'that zero-stamp labels refer to')
         tolerance = param('stamp_tolerance', 0.005, 'seconds of slack when a label names '
                           'a frame by stamp')
+        depth = int(param('history_depth', 100, 'examples kept (transient local) for a '
+                          'dataset recorder that (re)starts late'))
         self.core = ExampleCollector(capacity, window, tolerance)
         self.object_name = ''
         self.sent = 0
         reliable = QoSProfile(depth=10)
-        self.pub = self.create_publisher(GraspExample, '/grasp/example', reliable)
+        self.pub = self.create_publisher(
+            GraspExample, '/grasp/example',
+            QoSProfile(depth=max(1, depth), reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.create_subscription(Image, '/camera/image_raw', self._on_image,
                                  qos_profile_sensor_data)
         self.create_subscription(GraspPrediction, '/grasp/prediction', self._on_prediction,

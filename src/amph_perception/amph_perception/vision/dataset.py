@@ -112,6 +112,10 @@ class DatasetStore:
         """Return every complete example, oldest first."""
         return list_examples(self.root)
 
+    def stored_keys(self):
+        """Return the set of `example_key`s of the complete examples on disk."""
+        return {k for k in (example_key(e.meta) for e in self.examples()) if k is not None}
+
     def __len__(self):
         """Return the number of stored examples."""
         return len(self.examples())
@@ -178,6 +182,20 @@ def list_examples(root):
             found.append(Example(ex_id, grasp, os.path.join(folder, name), meta))
     found.sort(key=lambda e: e.order_key)
     return found
+
+
+def example_key(meta):
+    """Return what identifies one labelled example across re-deliveries, or None.
+
+    The collector stamps each example when it assembles it; with the stamp of the image it
+    labels, that names the example however often it is re-sent (transient-local history
+    replayed to a restarted recorder).
+    """
+    try:
+        key = (int(meta['example_stamp_ns']), int(meta['image_stamp_ns']))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return key if key != (0, 0) else None
 
 
 def load_examples(examples):
