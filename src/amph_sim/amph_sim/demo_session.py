@@ -1,6 +1,7 @@
 """`make demo`: a scripted session of the whole system, headless, in simulation.
 
     ros2 run amph_sim demo [--out out/demo] [--per-object 40] [--seed 0] [--json]
+        [--objects 013_apple,011_banana] [--corrections 1]     (a shorter session)
 
 1. Prepares (cached): palm-camera images of the seven YCB objects from render_dataset, and
    a first grasp model trained on six of them (no banana), as the paper's adaptation
@@ -133,7 +134,7 @@ def prepare(cache, per_object, seed, timeline):
 class EmgPlayer(threading.Thread):
     """Publishes real Myo recordings on /emg/raw in real time: rest unless told otherwise."""
 
-    def __init__(self, publish, data_dir, chunk=5, rate=200.0):
+    def __init__(self, publish, data_dir, chunk=2, rate=200.0):   # a Myo BLE packet
         super().__init__(daemon=True)
         from amph_perception.emg.sources import ReplaySource
         self._make = lambda script, loop: ReplaySource(data_dir, script, repetition=0,
@@ -372,13 +373,13 @@ def open_hand(drv, timeline, name):
     timeline.log(name, 'EMG: spread -> hand open')
 
 
-def session(drv, timeline, out_dir, seed, corrections=3):
+def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS):
     """Run the scripted session; return the summary rows and the adaptation outcome."""
     rows = []
     drv.wait_for(lambda: drv.model_version, 60.0, 'the first grasp model on /grasp/model')
     timeline.log('trainer', f'model {drv.model_version} published; classifier loads it')
     drv.wait_for(lambda: drv.status is not None, 30.0, 'the hand controller')
-    for k, name in enumerate(OBJECTS):
+    for k, name in enumerate(objects):
         drv.place(name, seed + k)
         timeline.log(name, 'placed in front of the palm')
         pred, status = close_and_judge(drv, timeline, name, PAPER_GRASPS[name])
@@ -441,7 +442,7 @@ def session(drv, timeline, out_dir, seed, corrections=3):
     time.sleep(SETTLE_S)
     held2, why2 = drv.check_hold()
     timeline.log(name, f'{"HELD" if held2 else "DROPPED"} ({why2})')
-    snap = drv.snapshot(os.path.join(out_dir, f'{len(OBJECTS)}_{name}_adapted.png'))
+    snap = drv.snapshot(os.path.join(out_dir, f'{len(objects)}_{name}_adapted.png'))
     rows.append({'object': name + ' (adapted)', 'desired': want, 'predicted': pred2.grasp,
                  'executed': status2.active_grasp, 'held': held2,
                  'model': pred2.model_version, 'snapshot': snap})
@@ -475,10 +476,17 @@ def main(argv=None):
                         '(each on another pose of the object) before the model adapts')
     parser.add_argument('--emg-data', default='', help='Myo recordings (default '
                         '$AMPH_DATA/libemg/myo_dataset)')
+    parser.add_argument('--objects', default=','.join(OBJECTS),
+                        help='objects to place in turn, comma-separated (default: all seven)')
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     args = parser.parse_args(argv)
     if args.corrections < 1 or args.per_object < 5:
         parser.error('--corrections must be >= 1 and --per-object >= 5')
+    objects = tuple(o.strip() for o in args.objects.split(',') if o.strip())
+    unknown = [o for o in objects if o not in PAPER_GRASPS]
+    if unknown or not objects:
+        parser.error(f'--objects: unknown {", ".join(unknown) or "(none given)"}; choose from '
+                     f'{", ".join(OBJECTS)}')
     from amph_control.bringup import command_line, Supervisor
     from amph_control.system_plan import plan, PlanError
     from amph_perception.emg.dataset import default_data_dir
@@ -510,7 +518,8 @@ def main(argv=None):
         timeline.log('bringup', f'{len(entries)} nodes started: '
                      + ', '.join(e.name for e in entries))
         drv = Driver(args.emg_data or default_data_dir())
-        rows, adaptation = session(drv, timeline, out_dir, args.seed, args.corrections)
+        rows, adaptation = session(drv, timeline, out_dir, args.seed, args.corrections,
+                                   objects)
         report = {'ok': True, 'rows': rows, 'adaptation': adaptation,
                   'timeline': timeline.rows, 'seconds': round(time.monotonic() - t0, 1)}
     except (DemoError, PlanError, OSError) as exc:
