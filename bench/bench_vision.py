@@ -80,6 +80,23 @@ def per_object(model, x, y, objects):
     return out
 
 
+def calibration_report(model, xt, yt, threshold=0.6):
+    """ECE and threshold behaviour on held-out views, raw (T = 1) and as published (T)."""
+    from amph_perception.vision.calibration import (expected_calibration_error,
+                                                    posteriors_from_logits, reliability)
+    from amph_perception.vision.classifier import logits_of, temperature_of
+    views = logits_of(model, xt)
+    t = temperature_of(model)
+    out = {'temperature': t, 'threshold': threshold}
+    for name, temp in (('raw', 1.0), ('calibrated', t)):
+        post = posteriors_from_logits(views, temp)
+        rel = reliability(post, yt, threshold)
+        out[name] = dict(ece=expected_calibration_error(post, yt),
+                         mean_confidence=float(post.max(1).mean()),
+                         accuracy=float((post.argmax(1) == yt).mean()), **rel)
+    return out
+
+
 def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
     """Train on six objects, add the new object `step` at a time; return the curve."""
     import torch
@@ -97,7 +114,8 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
     else:
         model = train_default(x[base_mask], y[base_mask], recipe, holdout=0).model
     base_s = time.perf_counter() - t0
-    steps = [{'new_examples': 0, 'objects': per_object(model, xt, yt, objt)}]
+    steps = [{'new_examples': 0, 'objects': per_object(model, xt, yt, objt),
+              'calibration': calibration_report(model, xt, yt)}]
     old_x, old_y = x[base_mask], y[base_mask]
     adapt_times = []
     for k in range(step, len(new_idx) + 1, step):
@@ -107,7 +125,8 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
         adapt_times.append(time.perf_counter() - t0)
         old_x = np.concatenate([old_x, x[chunk]])
         old_y = np.concatenate([old_y, y[chunk]])
-        steps.append({'new_examples': k, 'objects': per_object(model, xt, yt, objt)})
+        steps.append({'new_examples': k, 'objects': per_object(model, xt, yt, objt),
+                      'calibration': calibration_report(model, xt, yt)})
         print(f'  {arch}: +{k} {NEW_OBJECT}: ' + ' '.join(
             f'{o[:8]} {v["correct"]:.2f}' for o, v in steps[-1]['objects'].items()
             if o != '_all'), flush=True)
@@ -122,7 +141,8 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
     print(f'  {arch}: full retrain on all: ' + ' '.join(
         f'{o[:8]} {v["correct"]:.2f}' for o, v in full_eval.items() if o != '_all'), flush=True)
     return {'base_train_s': base_s, 'adapt_s': adapt_times, 'steps': steps,
-            'full_retrain_at_end': {'objects': full_eval, 'train_s': full_s}}
+            'full_retrain_at_end': {'objects': full_eval, 'train_s': full_s,
+                                    'calibration': calibration_report(full, xt, yt)}}
 
 
 def goals(curve):
@@ -187,10 +207,13 @@ def _child(task, arch, payload, queue):
         out = {'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95))}
     elif task == 'train':
         recipe = recipe_for(arch)
+        if payload.get('recipe') == 'previous':
+            _previous_recipe(recipe)
         t0 = time.perf_counter()
         train_default(x, y, recipe, holdout=0.25)  # the trainer node's FULL retrain
         out = {'seconds': time.perf_counter() - t0, 'images': int(len(y)),
-               'epochs': recipe.epochs}
+               'trained_on': int(len(y) - round(0.25 * len(y))), 'epochs': recipe.epochs,
+               'recipe': payload.get('recipe', 'current')}
     elif task == 'adapt':
         model = build_model(arch).eval()
         n = payload['newest']
@@ -205,6 +228,18 @@ def _child(task, arch, payload, queue):
     out.update(peak_rss_mb=peak, increase_mb=peak - base,
                cpu_s=time.process_time() - cpu0, load_average=os.getloadavg()[0])
     queue.put(out)
+
+
+def _previous_recipe(recipe):
+    """Undo this version's speed-ups in this process: the recipe measured before them.
+
+    Before: Tensor.std for the colour spread (~6x slower on CPU than the mean of squares)
+    and convolutions on contiguous (not channels-last) tensors; the same 40 epochs.
+    """
+    from amph_perception.vision import models, trainer
+    models._mean_std = lambda x: (x.mean(dim=(2, 3)), x.std(dim=(2, 3)))
+    trainer._has_conv = lambda model: False
+    recipe.epochs = 40
 
 
 def measure(task, arch, payload):
@@ -301,6 +336,9 @@ def main(argv=None):
             'inference_1_thread': measure('infer', arch, {'npz': npz, 'threads': 1,
                                                           'frames': 300}),
             'full_retrain_1_thread': measure('train', arch, {'npz': npz, 'threads': 1}),
+            'full_retrain_1_thread_previous': measure('train', arch, {
+                'npz': npz, 'threads': 1, 'recipe': 'previous'}),
+            'full_retrain_2_threads': measure('train', arch, {'npz': npz, 'threads': 2}),
             'fast_adapt_1_thread': measure('adapt', arch, {'npz': npz, 'threads': 1,
                                                            'newest': args.step})}
     result['speed']['idle_process'] = measure('idle', 'cnn', {'npz': npz, 'threads': 1})
@@ -316,8 +354,15 @@ def main(argv=None):
                                'images': sp['full_retrain_1_thread']['images'],
                                'goal': '<= 30 (840 images)',
                                'met': sp['full_retrain_1_thread']['seconds'] <= 30},
+            'full_retrain_cpu_s': {'value': sp['full_retrain_1_thread']['cpu_s'],
+                                   'goal': '<= 30 (840 images)',
+                                   'met': sp['full_retrain_1_thread']['cpu_s'] <= 30},
             'fast_adapt_s': {'value': sp['fast_adapt_1_thread']['seconds'], 'goal': '<= 2',
                              'met': sp['fast_adapt_1_thread']['seconds'] <= 2}})
+        end = result['models']['cnn']['steps'][-1]['calibration']
+        result['goals']['ece_at_end'] = {
+            'value': end['calibrated']['ece'], 'raw': end['raw']['ece'], 'goal': 'lower than raw',
+            'met': end['calibrated']['ece'] < end['raw']['ece']}
     print_table(result)
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, 'w') as f:
@@ -356,8 +401,28 @@ def print_table(result):
               f'{tr["peak_rss_mb"]:.0f} MB) | adapt {ad["seconds"]:.2f} s warm, '
               f'{ad["cold_seconds"]:.2f} s cold (CPU '
               f'{ad["cpu_s"]:.2f} s, peak {ad["peak_rss_mb"]:.0f} MB)')
+        prev, two = sp.get('full_retrain_1_thread_previous'), sp.get('full_retrain_2_threads')
+        if prev and two:
+            print(f'  {"":9s} full retrain, previous recipe in this run: {prev["seconds"]:.1f} s '
+                  f'(CPU {prev["cpu_s"]:.1f} s); current on 2 threads: {two["seconds"]:.1f} s '
+                  f'(CPU {two["cpu_s"]:.1f} s); trained on {tr.get("trained_on", "?")} '
+                  f'(25 % held out for calibration and metrics), {tr["epochs"]} epochs')
         print(f'  {"":9s} adaptation steps in the experiment: '
               + ', '.join(f'{t:.2f}' for t in result['models'][arch]['adapt_s']) + ' s')
+    for arch, curve in result['models'].items():
+        rows = [(f'+{s["new_examples"]}', s.get('calibration')) for s in curve['steps']]
+        rows.append(('full', curve['full_retrain_at_end'].get('calibration')))
+        print(f'\n{arch}: calibration on held-out views (ECE; share of correct predictions '
+              f'below the 0.6 threshold), raw -> published')
+        for name, c in rows:
+            if not c:
+                continue
+            r, k = c['raw'], c['calibrated']
+            print(f'  {name:>5s} T={c["temperature"]:.3f}  ECE {r["ece"]:.3f} -> {k["ece"]:.3f}  '
+                  f'mean confidence {r["mean_confidence"]:.2f} -> {k["mean_confidence"]:.2f} '
+                  f'(accuracy {k["accuracy"]:.3f})  correct rejected '
+                  f'{r["correct_rejected"]:.3f} -> {k["correct_rejected"]:.3f}  accepted '
+                  f'correct {r["accepted_correct"]:.3f} -> {k["accepted_correct"]:.3f}')
     for name, g in result.get('goals', {}).items():
         print(f'  goal {name}: {g["value"]:.3f} (goal {g["goal"]}) '
               f'{"MET" if g["met"] else "NOT MET"}')

@@ -39,9 +39,9 @@ class ClassifierNode(Node):
             try:
                 model, info = load_model_file(model_path)
                 self.classifier = GraspClassifier(model, info.architecture,
-                                                  info.version or 'file')
-                self.get_logger().info(f'loaded model {self.classifier.version} '
-                                       f'({info.architecture}) from {model_path}')
+                                                  info.version or 'file', info.calibrated)
+                self.get_logger().info(f'loaded model {self.classifier.describe()} '
+                                       f'from {model_path}')
             except ValueError as exc:
                 self.get_logger().error(f'{exc}; waiting for /grasp/model')
         self.pub = self.create_publisher(GraspPrediction, '/grasp/prediction',
@@ -66,7 +66,7 @@ class ClassifierNode(Node):
                                     f'{self.classifier.version if self.classifier else "none"}')
             return
         self.classifier = new
-        self.get_logger().info(f'now using model {new.version} ({new.architecture})')
+        self.get_logger().info(f'now using model {new.describe()}')
 
     def _on_image(self, msg):
         clf = self.classifier

@@ -27,12 +27,13 @@ def main(argv=None):
     except ValueError as exc:
         print(f'classify: {exc}', file=sys.stderr)
         return 2
-    clf = GraspClassifier(model, info.architecture, info.version)
+    clf = GraspClassifier(model, info.architecture, info.version, info.calibrated)
     for path, img in zip(args.images, images):
         pred = clf.predict(img)
         row = {'image': path, 'grasp': pred.grasp, 'grasp_id': pred.index,
                'posteriors': {g: round(float(p), 6) for g, p in zip(GRASPS, pred.posteriors)},
-               'model_version': clf.version, 'inference_ms': round(pred.inference_ms, 3)}
+               'model_version': clf.version, 'inference_ms': round(pred.inference_ms, 3),
+               'temperature': round(clf.temperature, 6), 'calibrated': clf.calibrated}
         if args.json:
             print(json.dumps(row))
         else:

@@ -2,7 +2,9 @@
 
 The paper's protocol for paper_mlp (50/25/25 stratified split, five folds, best kept), the
 default recipe for cnn (75/25 stratified split); prints per-class accuracy and the confusion
-matrix on the held-out split. The model file is safetensors, whatever its extension.
+matrix on the held-out split. The posteriors are calibrated by temperature scaling fitted
+on the held-out (cnn) or validation (paper_mlp) split. The model file is safetensors,
+whatever its extension.
 """
 
 import argparse
@@ -37,6 +39,11 @@ def _table(metrics):
              f'(trained on {metrics["n_train"]}, {metrics["train_s"]:.1f} s)', 'per class:']
     for g, a in zip(GRASPS, metrics['per_class_accuracy']):
         lines.append(f'  {g:12s} {"n/a" if a != a else f"{a:.3f}"}')
+    cal = metrics.get('calibration')
+    if cal:
+        lines.append(f'calibration: temperature {cal["temperature"]:.3f} fitted on the '
+                     f'{cal["source"]} ({cal["n"]} images); expected calibration error '
+                     f'{cal["ece_before"]:.3f} -> {cal["ece_after"]:.3f}')
     lines.append('confusion (rows true, columns predicted): ' + ' '.join(g[:4] for g in GRASPS))
     for g, row in zip(GRASPS, metrics['confusion']):
         lines.append(f'  {g:12s} ' + ' '.join(f'{v:4d}' for v in row))
@@ -89,6 +96,7 @@ def run(args):
             'confusion': metrics['confusion'], 'classes': list(GRASPS),
             'n_train': metrics['n_train'], 'n_test': metrics['n_test'],
             'train_s': metrics['train_s'], 'protocol': metrics['protocol'],
+            'calibration': metrics.get('calibration'),
             'objects': sorted({o for o in objects if o}),
             '_metrics': metrics}
 

@@ -203,7 +203,9 @@ def test_recorder_and_trainer_store_retrain_and_publish(ros, tmp_path):
         rclpy.parameter.Parameter('adapt_newest', value=4)]))
     models = []
     helper.create_subscription(GraspModel, '/grasp/model', models.append, MODEL_QOS)
-    pub = helper.create_publisher(GraspExample, '/grasp/example', QoSProfile(depth=50))
+    # As the example collector publishes: reliable, transient local (the recorder asks for it).
+    pub = helper.create_publisher(GraspExample, '/grasp/example', QoSProfile(
+        depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     client = helper.create_client(Retrain, '/trainer/retrain')
     assert client.wait_for_service(timeout_sec=10)
     assert wait_for(lambda: pub.get_subscription_count() >= 2)

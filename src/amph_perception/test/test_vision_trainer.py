@@ -61,6 +61,8 @@ def test_adaptation_learns_new_object_without_forgetting():
     old_objects = ('013_apple', '025_mug', '031_spoon', '062_dice')
     x_old, y_old, _ = _data(old_objects, 14, seed=3)
     base = train_default(x_old, y_old, Recipe('cnn', epochs=4, batch_size=16), holdout=0).model
+    # Judged on raw posteriors: calibration on this tiny toy set sharpens them to ~1.
+    base.temperature = 1.0
     x_test, y_test, names = _data(old_objects + ('011_banana',), 8, seed=4)
     banana = names == '011_banana'
     before_old = evaluate(base, x_test[~banana], y_test[~banana])['accuracy']

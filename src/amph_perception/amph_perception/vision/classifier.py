@@ -24,17 +24,34 @@ class Prediction:
 class GraspClassifier:
     """Wrap a trained network; immutable once built, so it can be swapped atomically."""
 
-    def __init__(self, model, architecture, version=''):
-        """Use `model` (a torch module of `architecture`) in eval mode."""
+    def __init__(self, model, architecture, version='', calibrated=True):
+        """Use `model` (a torch module of `architecture`) in eval mode.
+
+        The posteriors are calibrated by the model's `temperature` (1.0 when it has none);
+        `calibrated` says whether the model file carried one.
+        """
         self.model = model.eval()
         self.architecture = architecture
         self.version = version
+        self.calibrated = bool(calibrated)
+
+    @property
+    def temperature(self):
+        """Return the calibration temperature applied to the logits."""
+        return temperature_of(self.model)
+
+    def describe(self):
+        """Return a one-line description for logs: version, architecture, calibration."""
+        cal = (f'temperature {self.temperature:.3g}' if self.calibrated else
+               'uncalibrated: the file predates calibration, posteriors are raw softmax')
+        return f'{self.version} ({self.architecture}, {cal})'
 
     @classmethod
     def from_bytes(cls, data, version=None):
         """Build from safetensors model bytes (ValueError if invalid)."""
         model, info = model_from_bytes(data)
-        return cls(model, info.architecture, version if version is not None else info.version)
+        return cls(model, info.architecture, version if version is not None else info.version,
+                   info.calibrated)
 
     def predict(self, image):
         """Classify one RGB uint8 image (any accepted size); return a Prediction."""
@@ -50,13 +67,42 @@ class GraspClassifier:
         return posteriors_of(self.model, preprocess_batch(images), batch_size)
 
 
-def _softmax(model, x):
-    """Posteriors of a batch; averaged with the mirrored images if the model asks for it."""
+def _views(model, x):
+    """Return the logits of each view of a batch: the image, and its mirror if the model asks."""
     if not getattr(model, 'flip_average', False):
-        return torch.softmax(model(x), dim=1)
+        return [model(x)]
     n = x.shape[0]
-    post = torch.softmax(model(torch.cat([x, torch.flip(x, dims=(3,))])), dim=1)
-    return 0.5 * (post[:n] + post[n:])
+    logits = model(torch.cat([x, torch.flip(x, dims=(3,))]))
+    return [logits[:n], logits[n:]]
+
+
+def temperature_of(model):
+    """Return the calibration temperature of a model (1.0 when it has none)."""
+    return float(getattr(model, 'temperature', 1.0))
+
+
+def _softmax(model, x):
+    """Calibrated posteriors of a batch: softmax(logits / T), averaged over the views."""
+    views = _views(model, x)
+    t = temperature_of(model)
+    post = torch.softmax(views[0] / t, dim=1)
+    for v in views[1:]:
+        post = post + torch.softmax(v / t, dim=1)
+    return post / len(views) if len(views) > 1 else post
+
+
+def logits_of(model, inputs, batch_size=256):
+    """Return the raw logits of every view: a list of (N, 6) arrays (see `_views`)."""
+    model.eval()
+    out = []
+    with torch.inference_mode():
+        for i in range(0, len(inputs), batch_size):
+            x = torch.as_tensor(np.asarray(inputs[i:i + batch_size], np.float32))
+            out.append([v.numpy().astype(np.float64) for v in _views(model, x)])
+    if not out:
+        k = 2 if getattr(model, 'flip_average', False) else 1
+        return [np.zeros((0, len(GRASPS))) for _ in range(k)]
+    return [np.concatenate([o[j] for o in out]) for j in range(len(out[0]))]
 
 
 def posteriors_of(model, inputs, batch_size=256):

@@ -1,12 +1,15 @@
 """Grasp models as safetensors bytes: weights plus metadata, loaded without pickle.
 
-A model file is a safetensors file whose metadata names the architecture, the class names
-and the version; loading parses a JSON header and raw tensors, so it cannot run code. Pickle
-(torch.save) checkpoints are refused.
+A model file is a safetensors file whose metadata names the architecture, the class names,
+the version and the calibration temperature (the posteriors are softmax(logits / T); files
+written before calibration existed have none and load with T = 1, uncalibrated); loading
+parses a JSON header and raw tensors, so it cannot run code. Pickle (torch.save) checkpoints
+are refused.
 """
 
 from dataclasses import dataclass, field
 import json
+import math
 import os
 import tempfile
 
@@ -29,14 +32,24 @@ class ModelInfo:
     version: str = ''
     class_names: tuple = GRASPS
     metrics: dict = field(default_factory=dict)
+    #: Calibration temperature applied to the logits at inference (1.0 = none).
+    temperature: float = 1.0
+    #: False for files written before calibration existed (they carry no temperature).
+    calibrated: bool = True
 
 
 def model_to_bytes(model, info):
-    """Serialise `model` (a torch module) and its ModelInfo to safetensors bytes."""
+    """Serialise `model` (a torch module) and its ModelInfo to safetensors bytes.
+
+    The temperature stored is the model's own (`model.temperature`, set by calibration),
+    else the ModelInfo's.
+    """
+    temperature = getattr(model, 'temperature', info.temperature)
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
     meta = {'format': FORMAT, 'architecture': info.architecture, 'version': info.version,
             'class_names': json.dumps(list(info.class_names)),
-            'metrics': json.dumps(info.metrics, default=_json_default)}
+            'metrics': json.dumps(info.metrics, default=_json_default),
+            'temperature': repr(_check_temperature(temperature))}
     return st_save(tensors, metadata=meta)
 
 
@@ -45,6 +58,16 @@ def _json_default(value):
         return float(value)
     except (TypeError, ValueError):
         return str(value)
+
+
+def _check_temperature(value):
+    try:
+        t = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'model temperature {value!r} is not a number') from None
+    if not (math.isfinite(t) and 1e-3 <= t <= 1e3):
+        raise ValueError(f'model temperature {value!r} is outside 0.001..1000')
+    return t
 
 
 def read_header(data):
@@ -78,6 +101,7 @@ def model_from_bytes(data):
         metrics = json.loads(meta.get('metrics', '{}'))
     except json.JSONDecodeError:
         raise ValueError('model metadata is not valid JSON') from None
+    temperature = _check_temperature(meta.get('temperature', 1.0))
     if class_names != tuple(GRASPS):
         raise ValueError(f'model classes {list(class_names)} are not the six grasps in order')
     try:
@@ -92,7 +116,9 @@ def model_from_bytes(data):
         detail = lines[1].strip() if len(lines) > 1 else lines[0]
         raise ValueError(f'weights do not fit {arch}: {detail}') from None
     model.eval()
-    return model, ModelInfo(arch, meta.get('version', ''), class_names, metrics)
+    model.temperature = temperature
+    return model, ModelInfo(arch, meta.get('version', ''), class_names, metrics, temperature,
+                            'temperature' in meta)
 
 
 def write_atomic(path, data):
