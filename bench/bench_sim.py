@@ -19,28 +19,50 @@ TOP = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(TOP, 'src', 'amph_sim'))
 
 
-def real_time_factor(seconds=10.0, **world_options):
-    """Return (RTF with tendons, RTF of bare pybullet) for the hand closing on the mug."""
+def real_time_factor(seconds=10.0, hand_params=None, **world_options):
+    """Return (RTF with tendons, RTF of plain pybullet on the same motion) for the mug grasp.
+
+    Run 1: the tendon hand (motors, encoders, PIDs, cords, springs) closes the cylindrical
+    grasp on the mug and holds it; the joint torques of every step are recorded. Run 2: a
+    fresh, identical world replays those torques with nothing but pybullet calls (one
+    setJointMotorControlArray and one stepSimulation per step): plain PyBullet on the same
+    scene and the same motion, so the difference is the cost of our per-step Python.
+    """
     import pybullet as pb
 
     from amph_control.postures import load_postures, MOTOR_NAMES
     from amph_sim.world import World
-    world = World(**world_options)
-    try:
-        world.place_object('025_mug')
-        world.step(10)
-        world.set_setpoints(dict(zip(MOTOR_NAMES, load_postures()['cylindrical'].targets)))
-        steps = int(seconds / world.timestep)
-        start = time.perf_counter()
-        world.step(steps)
-        tendon = seconds / (time.perf_counter() - start)
-        start = time.perf_counter()
-        for _ in range(steps):
-            pb.stepSimulation(physicsClientId=world.client)
-        bare = seconds / (time.perf_counter() - start)
-    finally:
-        world.close()
-    return tendon, bare
+    steps = int(seconds * 240)
+    recorded = []
+    rates = []
+    for replay in (False, True):
+        world = World(hand_params=hand_params, **world_options)
+        try:
+            world.place_object('025_mug')
+            world.step(10)
+            world.set_setpoints(dict(zip(MOTOR_NAMES,
+                                         load_postures()['cylindrical'].targets)))
+            if not replay:
+                model_step = world.model.step_lists
+
+                def record(*args):
+                    torques = model_step(*args)
+                    recorded.append(torques)
+                    return torques
+                world.model.step_lists = record
+                start = time.perf_counter()
+                world.step(steps)
+            else:
+                hand, indices, c = world.hand, world._indices, world.client
+                start = time.perf_counter()
+                for torques in recorded:
+                    pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL,
+                                                 forces=torques, physicsClientId=c)
+                    pb.stepSimulation(physicsClientId=c)
+            rates.append(steps * world.timestep / (time.perf_counter() - start))
+        finally:
+            world.close()
+    return tuple(rates)
 
 
 def camera_fps(sizes=((80, 60), (320, 240)), frames=60):
@@ -75,7 +97,6 @@ def grasp_success(trials, out_dir):
     rows = []
     try:
         for name, spec in OBJECTS.items():
-            posture = table[spec.grasp]
             start = time.perf_counter()
             path = os.path.join(out_dir, f'grasp_{name}.png')
             results = []
@@ -85,8 +106,7 @@ def grasp_success(trials, out_dir):
                 shot = {}
                 keep = None if saved else (lambda w, s=shot: s.update(image=external_view(
                     w, 320, 240)))
-                results.append(run_trial(world, name, posture.targets, posture.speed, seed,
-                                         snapshot=keep))
+                results.append(run_trial(world, name, spec.grasp, seed, table, snapshot=keep))
                 if shot and (results[-1]['held'] or seed == trials - 1):
                     cv2.imwrite(path, shot['image'][:, :, ::-1])
                     saved = True
@@ -156,12 +176,17 @@ def main():
                    cpu_count=os.cpu_count(), python=platform.python_version(),
                    load_average_1min=round(os.getloadavg()[0], 2))
     print(f'machine: {machine}')
+    from amph_sim.tendon import HandParams
+    before, before_bare = real_time_factor(solver_residual=1e-7,
+                                           hand_params=HandParams(pid_divider=1))
+    print(f'real-time factor, previous settings (all 50 solver iterations every step, PIDs '
+          f'at 240 Hz): {before:.1f}x   [plain pybullet, same motion: {before_bare:.1f}x]')
     tendon, bare = real_time_factor()
     print(f'real-time factor (240 Hz, hand + tendons + mug, headless, 1 core): {tendon:.1f}x'
-          f'   [bare pybullet, same scene: {bare:.1f}x]   goal >= 20x')
+          f'   [plain pybullet, same motion: {bare:.1f}x]   goal >= 20x')
     fast, fast_bare = real_time_factor(solver_iterations=10, hinge_friction=False)
-    print(f'  fast settings (10 solver iterations, no hinge friction; grasps not tuned for '
-          f'them): {fast:.1f}x   [bare pybullet: {fast_bare:.1f}x]')
+    print(f'  fast settings (10 solver iterations, no hinge friction; the dice pinch drops '
+          f'without it): {fast:.1f}x   [plain pybullet: {fast_bare:.1f}x]')
     fps = camera_fps()
     for size, value in fps.items():
         print(f'palm camera {size}: {value:.0f} fps (TinyRenderer, CPU)')
@@ -175,6 +200,8 @@ def main():
     machine['load_average_1min_end'] = round(os.getloadavg()[0], 2)
     result = dict(machine=machine, real_time_factor=round(tendon, 2),
                   baseline_bare_pybullet_rtf=round(bare, 2), rtf_goal=20,
+                  real_time_factor_previous_settings=round(before, 2),
+                  baseline_bare_pybullet_rtf_previous_settings=round(before_bare, 2),
                   real_time_factor_fast_settings=round(fast, 2),
                   baseline_bare_pybullet_rtf_fast_settings=round(fast_bare, 2),
                   camera_fps={k: round(v, 1) for k, v in fps.items()},

@@ -44,7 +44,7 @@ def main(argv=None):
     if error is None:
         from amph_control.postures import load_postures, PostureError
         try:
-            posture = load_postures(args.postures)[grasp]
+            table = load_postures(args.postures)
         except PostureError as exc:
             error = str(exc)
     if error:
@@ -61,8 +61,8 @@ def main(argv=None):
     results = []
     try:
         for k in range(args.trials):
-            results.append(run_trial(world, args.object, posture.targets, posture.speed,
-                                     args.seed + k, snapshot=snap if k == 0 else None))
+            results.append(run_trial(world, args.object, grasp, args.seed + k, table,
+                                     snapshot=snap if k == 0 else None))
             if not args.json:
                 r = results[-1]
                 print(f'trial {k + 1}: {"held" if r["held"] else "dropped"} '

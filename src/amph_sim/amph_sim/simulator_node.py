@@ -68,14 +68,20 @@ class SimulatorNode(Node):
         self.speed = float(param('real_time_factor', 1.0,
                                  'simulated seconds per wall-clock second'))
         iterations = int(param('solver_iterations', 50,
-                               'pybullet solver iterations (grasps tuned with 50)'))
+                               'pybullet solver iterations at most (grasps measured with 50)'))
+        residual = float(param('solver_residual', 1e-3,
+                               'pybullet solver stops iterating once no velocity changes by '
+                               'more than this (m/s); 1e-7 = always all iterations'))
         friction = bool(param('hinge_friction', True,
-                              'model the finger hinges\' friction (costs about half the step)'))
+                              'model the finger hinges\' friction (costs a third of the '
+                              'step; the dice pinch needs it)'))
         if not (self.rate > 0 and self.width > 0 and self.height > 0 and self.speed > 0):
             raise ValueError('physics_rate_hz, camera size and real_time_factor must be > 0')
+        if not (iterations > 0 and math.isfinite(residual) and residual >= 0):
+            raise ValueError('solver_iterations must be > 0 and solver_residual >= 0')
         from amph_sim.world import World   # pybullet starts here, after the parameters
         self.world = World(gui=gui, timestep=1.0 / self.rate, solver_iterations=iterations,
-                           hinge_friction=friction)
+                           hinge_friction=friction, solver_residual=residual)
         self.limits = load_postures().limits
         self._warned = {}
 
@@ -205,6 +211,8 @@ class SimulatorNode(Node):
         self.pub_joints.publish(joints)
 
     def _publish_image(self):
+        if self.pub_image.get_subscription_count() == 0:
+            return                      # nobody is looking: do not render
         image = self.world.render(self.width, self.height)
         msg = Image(height=self.height, width=self.width, encoding='rgb8', is_bigendian=0,
                     step=self.width * 3, data=image.tobytes())

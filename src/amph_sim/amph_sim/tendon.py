@@ -182,14 +182,19 @@ class HandParams:
     spring: SpringParams = field(default_factory=SpringParams)
     gear: GearParams = field(default_factory=GearParams)
     pid: dict = field(default_factory=lambda: dict(DEFAULT_PID))
+    pid_divider: int = 2      # PIDs update every this many model steps (240 Hz -> 120 Hz)
 
 
 class TendonHand:
     """Six motors with encoders and PIDs, five tendons, one geared rotation joint.
 
-    step(setpoints, joint_angles, joint_speeds, dt) runs the PIDs on the encoder angles,
-    advances the motors against their cord (or gear) loads and returns the torque to
-    apply to every joint (dict joint name -> N m).
+    step(joint_angles, joint_speeds, dt) runs the PIDs on the encoder angles, advances the
+    motors against their cord (or gear) loads and returns the torque to apply to every
+    joint (dict joint name -> N m); step_lists() does the same on lists in a fixed joint
+    order (the simulator's fast path). The PIDs update every `pid_divider` steps (at
+    120 Hz for 240 Hz physics, like the real driver's 200 Hz loop) and their duty is held
+    in between (zero-order hold, as a PWM driver does); the motors and cords advance at
+    every step.
     """
 
     def __init__(self, params=None):
@@ -206,6 +211,9 @@ class TendonHand:
         self.measured = {m: 0.0 for m in MOTOR_NAMES}
         self.measured_speed = {m: 0.0 for m in MOTOR_NAMES}
         self.enabled = True
+        self.pid_divider = max(1, int(p.pid_divider))
+        self._count = 0
+        self._order = None
 
     def reset(self, angles=None):
         """Put every motor at rest at `angles` (dict, default 0) and clear the PIDs."""
@@ -219,6 +227,7 @@ class TendonHand:
             self.pids[m].reset()
         for m in self.tension:
             self.tension[m] = 0.0
+        self._count = 0
 
     def set_enabled(self, enabled):
         """Enable or disable the motor drivers (disabled: zero duty, PIDs reset)."""
@@ -226,6 +235,8 @@ class TendonHand:
         if enabled != self.enabled:
             for pid in self.pids.values():
                 pid.reset()
+        if not enabled:
+            self.duty = {m: 0.0 for m in MOTOR_NAMES}
         self.enabled = enabled
 
     def freeze(self):
@@ -244,32 +255,65 @@ class TendonHand:
 
     def step(self, joint_angles, joint_speeds, dt):
         """Advance the motors by dt; return the joint torques (dict joint -> N m)."""
-        torques = {}
+        names = tuple(joint_angles)
+        torques = self.step_lists(names, [joint_angles[n] for n in names],
+                                  [joint_speeds[n] for n in names], dt)
+        return dict(zip(names, torques))
+
+    def _plan(self, names):
+        """Precompute, per motor, what step_lists needs (for joints in `names` order)."""
+        index = {n: i for i, n in enumerate(names)}
+        plan = []
         for m in MOTOR_NAMES:
-            motor = self.motors[m]
-            if self.enabled:
-                duty = self.pids[m].update(self.setpoints[m], self.measured[m], dt)
-            else:
-                duty = 0.0
-            self.duty[m] = duty
             if m == 'thumb_rotation':
-                gear = self.params.gear
-                q = joint_angles[ROTATION_JOINT]
-                v = joint_speeds[ROTATION_JOINT]
+                plan.append((m, None, index[ROTATION_JOINT], None, None))
+            else:
+                joints = [index[j] for j in TENDON_JOINTS[m]]
+                plan.append((m, self.tendons[m], joints, self.tendons[m].params,
+                             self.tendons[m].spring))
+        self._order, self._steps = tuple(names), plan
+
+    def step_lists(self, names, angles, speeds, dt):
+        """Advance the motors by dt; joint angles/speeds and torques are in `names` order."""
+        if self._order != tuple(names):
+            self._plan(names)
+        update_pid = self._count % self.pid_divider == 0
+        self._count += 1
+        torques = [0.0] * len(angles)
+        gear = self.params.gear
+        for m, tendon, joints, p, spring in self._steps:
+            motor = self.motors[m]
+            if update_pid:
+                duty = (self.pids[m].update(self.setpoints[m], self.measured[m],
+                                            dt * self.pid_divider)
+                        if self.enabled else 0.0)
+                self.duty[m] = duty
+            else:
+                duty = self.duty[m] if self.enabled else 0.0
+            if tendon is None:
+                q, v = angles[joints], speeds[joints]
                 torque = gear.stiffness * (motor.angle - q) + gear.damping * (motor.speed - v)
                 motor.step(duty, torque, dt)
-                torques[ROTATION_JOINT] = torque
+                torques[joints] = torque
             else:
-                joints = TENDON_JOINTS[m]
-                q = [joint_angles[j] for j in joints]
-                v = [joint_speeds[j] for j in joints]
-                tendon = self.tendons[m]
-                tension = tendon.tension(motor.angle, motor.speed, q, v)
+                arms = p.moment_arms
+                qs = [angles[j] for j in joints]
+                vs = [speeds[j] for j in joints]
+                stretch = p.spool_radius * motor.angle - p.slack
+                rate = p.spool_radius * motor.speed
+                for r, q, v in zip(arms, qs, vs):
+                    stretch -= r * q
+                    rate -= r * v
+                tension = (max(0.0, p.stiffness * stretch + p.damping * rate)
+                           if stretch > 0.0 else 0.0)
                 self.tension[m] = tension
-                motor.step(duty, tension * tendon.params.spool_radius, dt)
-                torques.update(zip(joints, tendon.joint_torques(tension, q, v)))
+                motor.step(duty, tension * p.spool_radius, dt)
+                k, rest, c = spring.stiffness, spring.rest_angle, spring.damping
+                for j, r, q, v in zip(joints, arms, qs, vs):
+                    torques[j] = r * tension - k * (q - rest) - c * v
             previous = self.measured[m]
-            self.measured[m] = self.encoders[m].read(motor.angle)
-            speed = (self.measured[m] - previous) / dt
-            self.measured_speed[m] += 0.2 * (speed - self.measured_speed[m])
+            measured = self.encoders[m].read(motor.angle)
+            self.measured[m] = measured
+            self.measured_speed[m] += 0.2 * ((measured - previous) / dt
+                                             - self.measured_speed[m])
         return torques

@@ -1,13 +1,13 @@
-"""One grasp trial: offer the object, close the posture, lift, shake, judge (no rclpy).
+"""One grasp trial: offer the object, execute the grasp, lift, shake, judge (no rclpy).
 
-The thumb turns to the grasp's opposition first (the hand approaches pre-shaped), then the
-object stands at a randomised pose within reach in front of the palm and the grasp's
-posture (amph_control's table) is ramped in at the posture's speed, as the hand
-controller would, and held until the motors settle; then the hand lifts 12 cm off the
-stand in 1 s and shakes (+-2 cm at 2.5 Hz along each axis in turn, peaks of about 0.5 g).
-Held means the object is still in the hand at the end: it has moved less than 3 cm
-relative to the palm between 0.2 s after the grasp settled and the end of the shake,
-i.e. it travelled up with the hand and stayed there.
+The object stands at a randomised pose within reach in front of the palm; the grasp is
+executed by amph_control's HandController (the same code as the live system, at its node's
+50 Hz default rate): the thumb pre-shapes to the grasp's opposition, then the fingers close
+at the posture's speed, and the posture is held until the motors settle. Then the hand lifts
+12 cm off the stand in 1 s and shakes (+-2 cm at 2.5 Hz along each axis in turn, peaks of
+about 0.5 g). Held means the object is still in the hand at the end: it has moved less
+than 3 cm relative to the palm between 0.2 s after the grasp settled and the end of the
+shake, i.e. it travelled up with the hand and stayed there.
 """
 
 import math
@@ -15,12 +15,14 @@ import math
 import numpy as np
 import pybullet as pb
 
-from amph_control.postures import MOTOR_NAMES
+from amph_control.hand_controller import HOLDING, HandController
+from amph_control.postures import load_postures, MOTOR_NAMES
 
 LIFT_M = 0.12
 SHAKE_M = 0.02
 SHAKE_HZ = 2.5
 HELD_TOLERANCE_M = 0.03
+CONTROL_HZ = 50.0          # the hand_controller node's default rate_hz
 
 
 def _palm_relative(world):
@@ -54,6 +56,34 @@ def ramp_to(world, targets, speed, settle_s=0.8, timeout_s=3.0, on_step=None):
             break
 
 
+def execute_grasp(world, grasp, table=None, settle_s=0.8, timeout_s=6.0):
+    """Execute `grasp` with amph_control's HandController, as the live system does.
+
+    The controller runs at CONTROL_HZ on the simulated time, reading the simulated encoders;
+    its setpoints drive the simulated motors. Returns once it holds and the motors have
+    stopped (at least settle_s after it holds), or after timeout_s; returns the controller.
+    """
+    table = table or load_postures()
+    controller = HandController(table, now=world.sim_time)
+    controller.set_measured(world.motor_states()[0], world.sim_time)
+    error = controller.command('grasp', grasp, 'grasp_trial', now=world.sim_time)
+    if error:
+        raise ValueError(error)
+    per_tick = max(1, int(round(1.0 / (CONTROL_HZ * world.timestep))))
+    start, held_since = world.sim_time, None
+    while world.sim_time - start < timeout_s:
+        now = world.sim_time
+        controller.set_measured(world.motor_states()[0], now)
+        world.set_setpoints(dict(zip(MOTOR_NAMES, controller.step(now))))
+        world.step(per_tick)
+        if controller.state == HOLDING:
+            held_since = now if held_since is None else held_since
+            if now - held_since >= settle_s and all(
+                    abs(world.model.motors[m].speed) < 0.05 for m in MOTOR_NAMES):
+                break
+    return controller
+
+
 def lift_hand(world, start, height, seconds=1.0):
     """Move the hand smoothly from `start` by `height` (m, up) in `seconds`; return the end."""
     steps = max(1, int(seconds / world.timestep))
@@ -83,19 +113,15 @@ def check_hold(world, hold_s=0.5):
                   f'the palm while lifted {LIFT_M * 100:.0f} cm')
 
 
-def run_trial(world, name, targets, speed, seed, snapshot=None):
-    """Run one trial of grasp `targets` on object `name`; return a result dict.
+def run_trial(world, name, grasp, seed, table=None, snapshot=None):
+    """Run one trial of `grasp` (a posture of `table`) on object `name`; return a dict.
 
     snapshot(world) is called once while the object is lifted (for pictures).
     """
     world.reset_hand()
-    # Pre-shape: the thumb turns to its opposition first (as a wearer approaches an object
-    # with the hand pre-shaped), then the object is offered and the fingers close.
-    preshape = dict(world.model.setpoints, thumb_rotation=targets[-1])
-    ramp_to(world, preshape, speed, settle_s=0.2)
     world.place_object(name, randomize=True, seed=seed)
     world.step(24)
-    ramp_to(world, dict(zip(MOTOR_NAMES, targets)), speed)
+    execute_grasp(world, grasp, table)
     world.step(int(0.2 / world.timestep))
     closed = _palm_relative(world)        # the grasp as it sits when the hand has closed
     start = np.array(world.hand_position)

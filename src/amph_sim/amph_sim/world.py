@@ -99,12 +99,14 @@ class World:
     """One PyBullet client with the hand, the stand and at most one object."""
 
     def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
-                 solver_iterations=50, hinge_friction=True):
+                 solver_iterations=50, hinge_friction=True, solver_residual=1e-3):
         """Connect pybullet and build the scene.
 
-        solver_iterations and hinge_friction trade fidelity for speed: the grasps were
-        tuned with the defaults (50 iterations; hinge friction as velocity motors, which
-        cost about half the step time); 10 and False run about 4x faster.
+        solver_iterations, solver_residual and hinge_friction trade fidelity for speed:
+        the grasps were measured with the defaults (up to 50 iterations, stopping early
+        once an iteration changes no velocity by more than 1 mm/s; hinge friction as
+        velocity motors, which cost a third to a half of the step time with an object in
+        the hand; without it the dice pinch drops). See bench/bench_sim.py.
         """
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
@@ -113,6 +115,7 @@ class World:
         pb.setTimeStep(self.timestep, physicsClientId=c)
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations),
+                                     solverResidualThreshold=float(solver_residual),
                                      physicsClientId=c)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.001),
@@ -152,6 +155,9 @@ class World:
             pb.changeDynamics(self.hand, i, lateralFriction=FINGER_FRICTION,
                               spinningFriction=0.003, rollingFriction=0.0001,
                               jointDamping=0.0, physicsClientId=c)
+            # The hand never reaches the floor (it hangs 45 cm up and only lifts); the
+            # infinite plane would otherwise be a collision pair of every link each step.
+            pb.setCollisionFilterPair(self.hand, self.floor, i, -1, 0, physicsClientId=c)
         self.base_constraint = pb.createConstraint(
             self.hand, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0), (0, 0, 0), HAND_POSITION,
             childFrameOrientation=HAND_ORIENTATION, physicsClientId=c)
@@ -182,17 +188,20 @@ class World:
     def step(self, n=1):
         """Advance the tendon model and the physics by n timesteps."""
         c = self.client
+        names, indices, hand, dt = self.joint_names, self._indices, self.hand, self.timestep
+        step_lists = self.model.step_lists
         for _ in range(n):
-            states = pb.getJointStates(self.hand, self._indices, physicsClientId=c)
-            for name, state in zip(self.joint_names, states):
-                self._angles[name] = state[0]
-                self._speeds[name] = state[1]
-            torques = self.model.step(self._angles, self._speeds, self.timestep)
-            pb.setJointMotorControlArray(self.hand, self._indices, pb.TORQUE_CONTROL,
-                                         forces=[torques[n] for n in self.joint_names],
+            states = pb.getJointStates(hand, indices, physicsClientId=c)
+            angles = [s[0] for s in states]
+            speeds = [s[1] for s in states]
+            torques = step_lists(names, angles, speeds, dt)
+            pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL, forces=torques,
                                          physicsClientId=c)
             pb.stepSimulation(physicsClientId=c)
-            self.sim_time += self.timestep
+            self.sim_time += dt
+        if n:
+            self._angles.update(zip(names, angles))
+            self._speeds.update(zip(names, speeds))
 
     def set_setpoints(self, targets):
         """Set motor targets (dict MOTOR_NAMES -> rad)."""

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from amph_sim import grasp_trial_cli
 
 
@@ -67,3 +69,50 @@ def test_check_hold_tells_a_held_mug_from_an_open_hand():
         assert not held and message.startswith('dropped'), message
     finally:
         world.close()
+
+
+def test_a_trial_grasp_runs_the_hand_controller_thumb_first():
+    from amph_control.hand_controller import HOLDING
+    from amph_control.postures import load_postures
+    from amph_sim.trial import execute_grasp
+    from amph_sim.world import World
+    world = World()
+    seen = []
+    set_setpoints = world.set_setpoints
+    world.set_setpoints = lambda targets: (seen.append(dict(targets)), set_setpoints(targets))
+    try:
+        controller = execute_grasp(world, 'tripod')
+        targets = load_postures()['tripod'].targets
+        assert controller.state == HOLDING
+        assert world.motor_states()[0][1] == pytest.approx(targets[1], abs=0.1)
+        first_flex = next(k for k, s in enumerate(seen) if s['index_flex'] > 0.0)
+        assert first_flex > 0
+        # The fingers start only once the thumb rotation is measured near its target.
+        assert seen[first_flex - 1]['thumb_rotation'] == targets[5]
+    finally:
+        world.close()
+
+
+def test_collision_shapes_are_cheap():
+    import pybullet as pb
+    from amph_sim.objects import HULL_VERTICES
+    from amph_sim.world import World
+    world = World()
+    try:
+        for name in ('013_apple', '009_gelatin_box', '025_mug'):
+            world.load_object(name)
+            for shape in pb.getCollisionShapeData(world.object, -1,
+                                                  physicsClientId=world.client):
+                if name == '009_gelatin_box':
+                    assert shape[2] == pb.GEOM_BOX
+                else:
+                    assert shape[2] == pb.GEOM_MESH
+        apple = world.load_object('013_apple')
+        assert apple.name == '013_apple'
+    finally:
+        world.close()
+    from amph_sim import objects
+    import trimesh
+    folder = objects.prepare('013_apple', None)['folder']
+    hull = trimesh.load_mesh(f'{folder}/hull-{HULL_VERTICES}_0.obj')
+    assert len(hull.vertices) <= HULL_VERTICES

@@ -114,3 +114,39 @@ def test_pid_drives_motor_to_setpoint_and_disable_zeroes_duty():
         hand.set_setpoints({'index_flex': float('nan')})
     with pytest.raises(ValueError):
         hand.set_setpoints({'wrist': 1.0})
+
+
+def _free_joints():
+    from amph_sim.hand_model import ALL_JOINTS
+    return dict.fromkeys(ALL_JOINTS, 0.0)
+
+
+def test_pids_update_every_pid_divider_steps_and_hold_their_duty_in_between():
+    from amph_sim.tendon import HandParams
+    hand = TendonHand(HandParams(pid_divider=2))
+    joints = _free_joints()
+    speeds = dict.fromkeys(joints, 0.0)
+    hand.set_setpoints({'index_flex': 2.0})
+    duties, angles = [], []
+    for _ in range(6):
+        hand.step(joints, speeds, 1 / 240)
+        duties.append(hand.duty['index_flex'])
+        angles.append(hand.motors['index_flex'].angle)
+    assert duties[0] == duties[1] and duties[2] == duties[3] and duties[4] == duties[5]
+    assert duties[0] > 0.0
+    assert angles[0] < angles[1] < angles[2]          # the motor moves at every step
+
+
+def test_list_and_dict_steps_agree():
+    from amph_sim.hand_model import ALL_JOINTS
+    a, b = TendonHand(), TendonHand()
+    for hand in (a, b):
+        hand.set_setpoints({'index_flex': 3.0, 'thumb_rotation': 1.0})
+    joints = {n: 0.01 * k for k, n in enumerate(ALL_JOINTS)}
+    speeds = {n: -0.02 * k for k, n in enumerate(ALL_JOINTS)}
+    for _ in range(50):
+        torques = a.step(joints, speeds, 1 / 240)
+        listed = b.step_lists(ALL_JOINTS, [joints[n] for n in ALL_JOINTS],
+                              [speeds[n] for n in ALL_JOINTS], 1 / 240)
+        assert [torques[n] for n in ALL_JOINTS] == pytest.approx(listed)
+    assert torques['index_mcp'] > 0.0                   # the cord is taut by now
