@@ -9,6 +9,9 @@ own executor thread as bench_control.py does (the gesture node by a MultiThreade
 as its main() does), talking through the middleware; the bench's probe node publishes
 /nlu/text and /hand/command and receives /hand/setpoints, /emg/gesture and /hand/command.
 
+The EMG source sends Myo-sized packets (2 samples, every 10 ms), each at its last sample's
+time.
+
 1. Gesture onset in the replayed EMG stream (sample time of the first sample of a scripted
    fist or spread segment) -> first changed /hand/setpoints received (CLOSE on fist, OPEN on
    spread). Split at the deciding window's last sample (the Gesture stamp): "window" =
@@ -28,7 +31,9 @@ the command -> setpoints latency and the age of /camera/image_raw and /emg/raw m
 receipt; growth = mean of the last third minus the first third, after 15 s of settling.
 --kill NODE[,NODE]: SIGKILL each at evenly spaced times and restart it 2 s later: the others
 must stay alive, a restarted hand controller must not resume the grasp it was killed in,
-and no example stored before the kill may be lost.
+and no example may be lost: the bench labels a frame every 5 s (and three while a killed
+dataset recorder is down); the restarted recorder must store those from the collector's
+transient-local history, none twice.
 """
 
 import argparse

@@ -6,8 +6,9 @@ The real nodes run as processes (amph_control.bringup.Supervisor): speech_node (
 topic), nlu_node and hand_controller. This script synthesises each sentence of
 bench/bench_language.py ("hand, <sentence>", espeak-ng through amph_language.synth, the
 bench's voices/speeds/noise `CONDITIONS`), plays it as 16 kHz audio on /speech/audio
-(std_msgs/Int16MultiArray, 0.1 s chunks, `--speedup` times real time, followed by quiet
-background noise so the recogniser's endpointer closes the utterance), and watches
+(std_msgs/Int16MultiArray, 0.1 s chunks, in real time as a microphone would (`--speedup`),
+followed by quiet background noise so the recogniser's endpointer closes the utterance), and
+watches
 /speech/text, /nlu/result and /hand/command. Per utterance:
 
 - success: the nlu node sent the sentence's command on /hand/command (action, grasp);
@@ -122,7 +123,8 @@ def utterance_audio(sentence, cond, seed, tail_s):
         audio = add_noise(audio, noise[1], rng, kind=noise[0])
     # quiet room noise after the sentence: the endpointer needs non-speech to close it
     tail = np.round(rng.normal(0.0, 20.0, int(tail_s * RATE)))
-    return np.clip(np.concatenate([np.asarray(audio, dtype=float), tail]), -32768, 32767)
+    return (np.clip(np.concatenate([np.asarray(audio, dtype=float), tail]), -32768, 32767),
+            len(audio))
 
 
 def judge(sentence, expected, events):
@@ -171,7 +173,7 @@ def run(args):
                           and node.count_subscribers('/hand/command') >= 2, 120.0):
             raise RuntimeError(f'the nodes did not come up (see {args.log})')
         # the speech node loads its recogniser after subscribing: a warm-up utterance
-        warm = utterance_audio('open hand', conditions[0], 0, args.tail)
+        warm, _ = utterance_audio('open hand', conditions[0], 0, args.tail)
         t0 = time.monotonic()
         listener.play(warm, args.speedup)
         wait_until(lambda: any(k == 'heard' for _, k, _ in listener.since(t0)), 60.0, 0.05)
@@ -180,10 +182,10 @@ def run(args):
         for k, (sentence, expected, which) in enumerate(sentences):
             outs = []
             for i, cond in enumerate(conditions):
-                audio = utterance_audio(sentence, cond, 1000 * k + i, args.tail)
+                audio, n_spoken = utterance_audio(sentence, cond, 1000 * k + i, args.tail)
                 t0 = time.monotonic()
                 listener.play(audio, args.speedup)
-                t_end = time.monotonic()
+                t_end = t0 + n_spoken / RATE / args.speedup     # the sentence (+ pad) ended
                 want = expected_command(expected)
 
                 def settled():
@@ -256,6 +258,8 @@ def plot(data, path):
                label='paper: 80% mean success (trained)')
     s = data['summary']
     n = len(data['conditions'])
+    if not rows:
+        return
     ax.set_xlabel(f'% of {n} utterances per sentence through speech_node -> nlu_node -> '
                   f'/hand/command')
     ax.set_title(f"Table 1 through the running nodes (* = trained in the paper): trained "
@@ -274,8 +278,9 @@ def main(argv=None):
     parser.add_argument('--conditions', default='0,2',
                         help='indices into bench_language.CONDITIONS (voice, wpm, noise)')
     parser.add_argument('--sets', default='trained,untrained')
-    parser.add_argument('--speedup', type=float, default=2.0,
-                        help='audio played this many times faster than real time')
+    parser.add_argument('--speedup', type=float, default=1.0,
+                        help='audio played this many times faster than real time (above 1 '
+                        "the speech node's 10-message queue overflows while it decodes)")
     parser.add_argument('--tail', type=float, default=0.8, help='seconds of quiet after each')
     parser.add_argument('--timeout', type=float, default=4.0,
                         help='seconds after the audio to wait for the command')

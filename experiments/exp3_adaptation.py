@@ -106,7 +106,7 @@ class Wearer:
         self.sent = {}               # digest -> (time label sent, grasp), no example yet
         self.done = set()            # digests an example was received for
         self.examples = []           # (example stamp, image stamp) received
-        self.predictions = {}        # (version, digest) -> posteriors
+        self.predictions = {}        # (version, image stamp ns) -> posteriors
         self.models = []             # versions received on /grasp/model
         n = self.node
         n.create_subscription(Image, '/camera/image_raw', self._on_image,
@@ -143,11 +143,16 @@ class Wearer:
         threading.Timer(self.label_delay_s, self.label_pub.publish, args=(label,)).start()
 
     def _on_prediction(self, msg):
-        ns = self._ns(msg.header.stamp)
+        # keyed by stamp: the frame itself may reach this node after its prediction
         with self.lock:
-            d = self.by_stamp.get(ns)
-            if d is not None:
-                self.predictions[(msg.model_version, d)] = np.array(msg.posteriors)
+            self.predictions[(msg.model_version, self._ns(msg.header.stamp))] = \
+                np.array(msg.posteriors)
+
+    def predicted(self, version):
+        """{digest: posteriors} of the frames `version` classified (the newest of each)."""
+        with self.lock:
+            return {self.by_stamp[ns]: post for (v, ns), post in sorted(self.predictions.items())
+                    if v == version and ns in self.by_stamp}
 
     def _on_example(self, msg):
         with self.lock:
@@ -241,7 +246,7 @@ def run(args):
     for k, folder in cam.items():
         entries.append(NodeEntry(f'camera_{k}', 'amph_perception', 'camera_node',
                                  parameters={'source': folder, 'rate': float(args.rate),
-                                             'loop': k != 'test'}))
+                                             'loop': True}))
     log = open(os.path.join(work, 'nodes.log'), 'w', encoding='utf-8')
     sup = Supervisor(entries, out=log, argv_for=command_line)
     wearer = Wearer(PAPER_OBJECT_GRASPS)
@@ -284,26 +289,23 @@ def run(args):
                 raise RuntimeError(f'model {version} never arrived on /grasp/model')
             sup.start('camera_test')
             digests = {d for _, _, d in test}
-
-            def seen():
-                with wearer.lock:
-                    return sum((version, d) in wearer.predictions for d in digests)
-            wait_until(lambda: seen() == len(digests), 30.0 + 3.0 * len(test) / args.rate, 0.2)
-            wait_until(lambda: sup.procs['camera_test'].poll() is not None, 1.0)
+            # the camera loops over the held-out views: a frame dropped on the way (best
+            # effort) is shown again on the next pass
+            wait_until(lambda: digests <= set(wearer.predicted(version)),
+                       30.0 + 3.0 * len(test) / args.rate, 0.2)
             sup.procs['camera_test'].terminate()
             sup.procs['camera_test'].wait(10)
+            got = wearer.predicted(version)
             per = {}
-            with wearer.lock:
-                for obj in objects:
-                    g = GRASPS.index(PAPER_OBJECT_GRASPS[obj])
-                    post = [wearer.predictions[(version, d)] for _, o, d in test
-                            if o == obj and (version, d) in wearer.predictions]
-                    views = sum(o == obj for _, o, _ in test)
-                    per[obj] = {'p_desired': float(np.mean([p[g] for p in post])) if post
-                                else None,
-                                'correct': float(np.mean([p.argmax() == g for p in post]))
-                                if post else None,
-                                'n': len(post), 'missed': views - len(post)}
+            for obj in objects:
+                g = GRASPS.index(PAPER_OBJECT_GRASPS[obj])
+                post = [got[d] for _, o, d in test if o == obj and d in got]
+                views = sum(o == obj for _, o, _ in test)
+                per[obj] = {'p_desired': float(np.mean([p[g] for p in post])) if post
+                            else None,
+                            'correct': float(np.mean([p.argmax() == g for p in post]))
+                            if post else None,
+                            'n': len(post), 'missed': views - len(post)}
             return per, time.time() - t0
 
         total = len(base)
