@@ -984,7 +984,7 @@ def main(argv=None):
         s = report['soak']
         last = s['samples'][-1] if s['samples'] else {}
         print(f"soak: camera {last.get('camera_fps')} fps, EMG {last.get('emg_chunks_per_s')} "
-              f"chunks/s (x5 samples), examples published {s['examples_published']}")
+              f"chunks/s, examples published {s['examples_published']}")
         print('RSS kB (first, last after settling):', s['rss_kb_first_last'])
         print(f"soak {s['minutes']} min: {s['commands_sent']} commands, "
               f"command->setpoints {fmt(s['command_latency'])}")
