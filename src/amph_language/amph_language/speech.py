@@ -138,6 +138,7 @@ class SpeechRecognizer:
         self.parser = CykParser(self.grammar)
         self.keyword = (keyword or '').strip().lower()
         self.dither = float(dither)
+        self.bare = None if bare is None else tuple(bare)
         self.garbage = [w for w in (garbage or ()) if w not in self.grammar.lexicon
                         and w != self.keyword]
         self._armed_until = None
@@ -205,6 +206,12 @@ class SpeechRecognizer:
             self.parser.parse(words)
         except Exception as exc:  # noqa: BLE001 - ParseFailure: a partial hypothesis
             result.reason = f'incomplete hypothesis {" ".join(words)!r}: {exc}'
+            return result
+        if len(words) == 1 and self.bare is not None and words[0] not in self.bare:
+            # the voice grammar has no such one-word command: the search ended outside a
+            # final state ("hand, close hand" heard as the partial "hand open"), which the
+            # parser alone (it accepts every bare verb) would let through
+            result.reason = f'incomplete hypothesis {words[0]!r}: not a one-word voice command'
             return result
         self._armed_until = None
         result.text = ' '.join(words)

@@ -92,3 +92,17 @@ def test_one_word_commands_by_voice_are_limited_to_stop(rec):
     assert '(stop);' in rec.jsgf and '(<VB>)' not in rec.jsgf
     result = rec.recognize(synthesise('hand, stop', 'en-us', 130))
     assert result.accepted and result.text == 'stop'
+
+
+def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
+    # the grammar search can end outside a final state and return a partial path: "hand,
+    # close hand" in noise came back as "hand open"; the parser accepts a bare verb, the
+    # voice grammar does not, so the recogniser must drop it instead of opening the hand
+    audio = synthesise('hand, close hand', 'en-us', 160)
+    for heard, accepted in [('hand open', False), ('hand release', False), ('hand stop', True),
+                            ('hand close hand', True)]:
+        monkeypatch.setattr(rec, '_decode', lambda _audio, h=heard: h)
+        result = rec.recognize(audio)
+        assert result.accepted is accepted, (heard, result)
+        if not accepted:
+            assert 'incomplete hypothesis' in result.reason and result.text == ''
