@@ -177,16 +177,16 @@ def main():
                    load_average_1min=round(os.getloadavg()[0], 2))
     print(f'machine: {machine}')
     from amph_sim.tendon import HandParams
-    before, before_bare = real_time_factor(solver_residual=1e-7,
-                                           hand_params=HandParams(pid_divider=1))
-    print(f'real-time factor, previous settings (all 50 solver iterations every step, PIDs '
-          f'at 240 Hz): {before:.1f}x   [plain pybullet, same motion: {before_bare:.1f}x]')
+    before, before_bare = real_time_factor(solver_residual=1e-7)
+    print(f'real-time factor, previous solver setting (all 50 iterations every step): '
+          f'{before:.1f}x   [plain pybullet, same motion: {before_bare:.1f}x]')
     tendon, bare = real_time_factor()
     print(f'real-time factor (240 Hz, hand + tendons + mug, headless, 1 core): {tendon:.1f}x'
           f'   [plain pybullet, same motion: {bare:.1f}x]   goal >= 20x')
-    fast, fast_bare = real_time_factor(solver_iterations=10, hinge_friction=False)
-    print(f'  fast settings (10 solver iterations, no hinge friction; the dice pinch drops '
-          f'without it): {fast:.1f}x   [plain pybullet: {fast_bare:.1f}x]')
+    fast, fast_bare = real_time_factor(solver_iterations=10, hinge_friction=False,
+                                       hand_params=HandParams(pid_divider=2))
+    print(f'  fast settings (10 solver iterations, no hinge friction, PIDs at 120 Hz; the dice '
+          f'pinch drops without hinge friction): {fast:.1f}x   [plain pybullet: {fast_bare:.1f}x]')
     fps = camera_fps()
     for size, value in fps.items():
         print(f'palm camera {size}: {value:.0f} fps (TinyRenderer, CPU)')

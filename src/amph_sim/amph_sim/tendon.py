@@ -182,7 +182,7 @@ class HandParams:
     spring: SpringParams = field(default_factory=SpringParams)
     gear: GearParams = field(default_factory=GearParams)
     pid: dict = field(default_factory=lambda: dict(DEFAULT_PID))
-    pid_divider: int = 2      # PIDs update every this many model steps (240 Hz -> 120 Hz)
+    pid_divider: int = 1      # PIDs update every this many model steps (2: 120 Hz at 240)
 
 
 class TendonHand:
@@ -191,10 +191,10 @@ class TendonHand:
     step(joint_angles, joint_speeds, dt) runs the PIDs on the encoder angles, advances the
     motors against their cord (or gear) loads and returns the torque to apply to every
     joint (dict joint name -> N m); step_lists() does the same on lists in a fixed joint
-    order (the simulator's fast path). The PIDs update every `pid_divider` steps (at
-    120 Hz for 240 Hz physics, like the real driver's 200 Hz loop) and their duty is held
-    in between (zero-order hold, as a PWM driver does); the motors and cords advance at
-    every step.
+    order (the simulator's fast path). The PIDs update every `pid_divider` steps (default
+    every step; 2 runs them at 120 Hz for 240 Hz physics, near the real driver's 200 Hz
+    loop, and saves about 2 % of a step) and their duty is held in between (zero-order
+    hold, as a PWM driver does); the motors and cords advance at every step.
     """
 
     def __init__(self, params=None):

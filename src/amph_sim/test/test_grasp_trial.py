@@ -93,26 +93,29 @@ def test_a_trial_grasp_runs_the_hand_controller_thumb_first():
         world.close()
 
 
-def test_collision_shapes_are_cheap():
+def test_collision_shapes_are_cheap(monkeypatch):
+    import dataclasses
+
     import pybullet as pb
-    from amph_sim.objects import HULL_VERTICES
+    import trimesh
+
+    from amph_sim import objects
     from amph_sim.world import World
+    folder = objects.prepare('013_apple', None)['folder']
+    hull = trimesh.load_mesh(f'{folder}/hull-{objects.HULL_VERTICES}_0.obj')
+    assert 20 < len(hull.vertices) <= objects.HULL_VERTICES     # the full hull has 4374
+    monkeypatch.setitem(objects.OBJECTS, '009_gelatin_box', dataclasses.replace(
+        objects.OBJECTS['009_gelatin_box'], box=True))
     world = World()
     try:
-        for name in ('013_apple', '009_gelatin_box', '025_mug'):
+        kinds = {}
+        for name in ('013_apple', '009_gelatin_box'):
             world.load_object(name)
-            for shape in pb.getCollisionShapeData(world.object, -1,
-                                                  physicsClientId=world.client):
-                if name == '009_gelatin_box':
-                    assert shape[2] == pb.GEOM_BOX
-                else:
-                    assert shape[2] == pb.GEOM_MESH
-        apple = world.load_object('013_apple')
-        assert apple.name == '013_apple'
+            kinds[name] = [shape[2] for shape in pb.getCollisionShapeData(
+                world.object, -1, physicsClientId=world.client)]
+        assert kinds == {'013_apple': [pb.GEOM_MESH], '009_gelatin_box': [pb.GEOM_BOX]}
     finally:
         world.close()
-    from amph_sim import objects
-    import trimesh
-    folder = objects.prepare('013_apple', None)['folder']
-    hull = trimesh.load_mesh(f'{folder}/hull-{HULL_VERTICES}_0.obj')
-    assert len(hull.vertices) <= HULL_VERTICES
+    # The box variant wrote its own URDF; the default one (hull) is restored.
+    monkeypatch.undo()
+    assert 'box size' not in open(objects.prepare('009_gelatin_box', None)['urdf']).read()
