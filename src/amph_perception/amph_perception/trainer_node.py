@@ -129,8 +129,11 @@ class TrainerNode(Node):
         self._publish(out.version, out.architecture, out.data, out.metrics)
         acc = out.metrics.get('accuracy')
         acc_text = f'{acc:.3f}' if isinstance(acc, float) else 'not measured'
+        cal = out.metrics.get('calibration')
+        cal_text = (f'; temperature {cal["temperature"]:.3f} from the {cal["source"]}, ECE '
+                    f'{cal["ece_before"]:.3f} -> {cal["ece_after"]:.3f}' if cal else '')
         return out, (f'published {out.version} from {out.num_examples} examples in '
-                     f'{out.duration_s:.1f} s (accuracy {acc_text})')
+                     f'{out.duration_s:.1f} s (accuracy {acc_text}{cal_text})')
 
     def _on_retrain(self, request, response):
         result = {}

@@ -131,7 +131,9 @@ class RetrainEngine:
                        new_accuracy=on_new['accuracy'], skipped=skipped,
                        old_accuracy_before=before['accuracy'] if before else None,
                        old_accuracy_after=after['accuracy'] if after else None,
-                       evaluated_on='stored examples (seen in training, not held out)')
+                       evaluated_on='stored examples (seen in training, not held out)',
+                       temperature=float(getattr(adapted, 'temperature', 1.0)),
+                       temperature_source=f'kept from {info.version}')
         return self._finish('adapt', adapted, metrics, len(y), start, info.architecture)
 
     def _finish(self, kind, model, metrics, n, start, architecture=None):
