@@ -37,7 +37,8 @@ class ObjectSpec:
 
 
 # Placements (palm frame: x out of the palm, y to the thumb, z along the fingers) were tuned
-# with grasp trials against the posture table; see bench/bench_sim.py for the outcome.
+# with grasp trials against the posture table (the spoon and dice again once the trials ran
+# the hand controller's pre-shape sequence); see bench/bench_sim.py for the outcome.
 OBJECTS = {spec.name: spec for spec in (
     ObjectSpec('013_apple', 'spherical', 0.068, (0.78, 0.10, 0.08, 1.0), False,
                offset=(0.0, 0.0, -0.03)),
@@ -51,10 +52,10 @@ OBJECTS = {spec.name: spec for spec in (
     ObjectSpec('009_gelatin_box', 'lateral', 0.097, (0.90, 0.35, 0.62, 1.0), False,
                place=(0.065, 0.062, 0.1), stand=0.012),
     ObjectSpec('031_spoon', 'tripod', 0.030, (0.72, 0.72, 0.76, 1.0), True,
-               yaw=0.35, place=(0.115, 0.028, 0.128), anchor=(-0.052, 0.002, 0.01),
+               yaw=0.35, place=(0.095, 0.028, 0.128), anchor=(-0.052, 0.002, 0.01),
                stand=0.012),
     ObjectSpec('062_dice', 'pinch', 0.0052, (0.96, 0.95, 0.90, 1.0), False,
-               place=(0.088, 0.03, 0.111), stand=0.012),
+               place=(0.084, 0.03, 0.116), stand=0.012),
     ObjectSpec('011_banana', 'tripod', 0.066, (0.95, 0.82, 0.20, 1.0), True,
                yaw=1.57, place=(0.105, 0.02, 0.11), stand=0.012),
 )}
