@@ -10,6 +10,10 @@ text, which must never act); times NLU (parse + grounding) and speech decoding.
 
     python bench/bench_language.py            # ~3-5 min on 2 cores; writes out/bench/language.json
     python bench/bench_language.py --quick    # 3 utterances per sentence
+    python bench/bench_language.py --set tuning   # the voices decoder settings were tuned on
+
+Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
+CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
 """
 
 import argparse
@@ -80,6 +84,15 @@ CONDITIONS = [
     ('en-us+m3', 150, ('pink', 15)), ('en-gb-x-rp', 150, ('white', 15)),
 ]
 
+#: Tuning set: voices/speeds disjoint from CONDITIONS (settings were chosen on these only).
+TUNING = [
+    ('en-us+m1', 140, None), ('en-us+f2', 165, None), ('en-gb', 155, None),
+    ('en-us-nyc', 145, None), ('en-us+m5', 170, None),
+    ('en-us+m1', 140, ('white', 15)), ('en-us+f2', 165, ('pink', 15)),
+    ('en-gb', 155, ('white', 15)), ('en-us-nyc', 145, ('pink', 15)),
+    ('en-us+m5', 170, ('white', 15)),
+]
+
 #: What the paper reports (Table 1 averages and the two parse failures); per-sentence speech
 #: figures of the paper are not transcribed here.
 PAPER = {'trained_success_mean': 80.0,
@@ -94,10 +107,12 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed):
         audio = add_noise(audio, noise[1], np.random.default_rng(seed), kind=noise[0])
     heard = rec.recognize(audio)
     outcome = {'voice': voice, 'speed': speed, 'noise': noise, 'heard': heard.heard,
-               'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s}
+               'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s,
+               'reason': heard.reason}
     if not heard.accepted:
         outcome['result'] = 'fail_speech'
         outcome['wrong_action'] = False
+        outcome['kind'] = miss_kind(heard.reason)
         return outcome
     r = nlu.understand(heard.text)
     got = (r.action, r.grasp)
@@ -109,7 +124,38 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed):
         outcome['result'] = 'fail_speech'
     outcome['wrong_action'] = r.action is not None and got != expected
     outcome['understood'] = list(got)
+    outcome['kind'] = ('success' if got == expected else 'wrong action' if r.action is not None
+                       else 'misheard, not understood')
     return outcome
+
+
+def miss_kind(reason):
+    """Classify why the recogniser passed nothing on (for the diagnosis)."""
+    if reason.startswith('no keyword'):
+        return 'no keyword'
+    if reason.startswith('incomplete'):
+        return 'partial hypothesis'
+    if reason.startswith('nothing'):
+        return 'nothing recognised'
+    return 'other: ' + reason[:30]
+
+
+def diagnosis(rows):
+    """Print and return failure kinds and per-condition success (all in-grammar utterances)."""
+    from collections import Counter
+    kinds = Counter(o['kind'] for r in rows for o in r['utterances'])
+    per_cond = {}
+    for r in rows:
+        for o in r['utterances']:
+            noise = f"{o['noise'][0]} {o['noise'][1]} dB" if o['noise'] else 'clean'
+            key = f"{o['voice']} {o['speed']} {noise}"
+            ok, n = per_cond.get(key, (0, 0))
+            per_cond[key] = (ok + (o['kind'] == 'success'), n + 1)
+    print('outcomes: ' + ', '.join(f'{k} {v}' for k, v in kinds.most_common()))
+    for key, (ok, n) in per_cond.items():
+        print(f'   {key:32s} {100.0 * ok / n:5.1f}% success ({n})')
+    return {'kinds': dict(kinds), 'per_condition_success_pct':
+            {k: 100.0 * ok / n for k, (ok, n) in per_cond.items()}}
 
 
 def table(rec, nlu, sentences, conditions, label):
@@ -172,9 +218,17 @@ def main(argv=None):
     ap.add_argument('--quick', action='store_true', help='3 utterances per sentence')
     ap.add_argument('--garbage', action='store_true',
                     help='let out-of-grammar filler words compete with the commands')
-    ap.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'language.json'))
+    ap.add_argument('--set', choices=('held-out', 'tuning'), default='held-out',
+                    help='voices/speeds: held out (default) or those settings were tuned on')
+    ap.add_argument('--out', default=None,
+                    help='JSON output (default out/bench/language.json, or language_tuning'
+                         '.json with --set tuning)')
     args = ap.parse_args(argv)
-    conditions = CONDITIONS[::4] if args.quick else CONDITIONS
+    if args.out is None:
+        name = 'language.json' if args.set == 'held-out' else 'language_tuning.json'
+        args.out = os.path.join(TOP, 'out', 'bench', name)
+    conditions = CONDITIONS if args.set == 'held-out' else TUNING
+    conditions = conditions[::4] if args.quick else conditions
     corpus = {e.text for e in load_corpus()}
     assert not corpus & {s for s, _ in UNTRAINED}, 'an untrained sentence is in the corpus'
     nlu = Understander()
@@ -188,6 +242,9 @@ def main(argv=None):
     print('-' * 80)
     rows += table(rec, nlu, UNTRAINED, conditions, 'untrained')
 
+    print('-' * 80)
+    diag = diagnosis(rows)
+
     def mean(key, which):
         vals = [r[key] for r in rows if r['set'] == which]
         return sum(vals) / len(vals)
@@ -195,11 +252,15 @@ def main(argv=None):
     # out-of-grammar speech: no action ever
     oog = []
     for i, spoken in enumerate(OUT_OF_GRAMMAR):
-        for j, (voice, speed, noise) in enumerate(conditions[:5]):
+        for j, (voice, speed, noise) in enumerate(conditions):
             audio = synthesise(spoken, voice, speed)
+            if noise:
+                audio = add_noise(audio, noise[1], np.random.default_rng(50000 + 100 * i + j),
+                                  kind=noise[0])
             heard = rec.recognize(audio)
             r = nlu.understand(heard.text) if heard.accepted else None
-            oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'heard': heard.heard,
+            oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
+                        'heard': heard.heard,
                         'accepted': heard.accepted,
                         'action': (r.action, r.grasp) if r and r.action else None})
     oog_actions = [o for o in oog if o['action']]
@@ -224,6 +285,7 @@ def main(argv=None):
         'utterances': sum(r['n'] for r in rows),
         'text_nlu_success_pct': 100.0 * sum(r['text_ok'] for r in rows) / len(rows),
         'oog_speech_utterances': len(oog), 'oog_speech_actions': len(oog_actions),
+        'oog_speech_actions_clean': sum(1 for o in oog_actions if not o['noise']),
         'oog_text_utterances': len(OOG_TEXT), 'oog_text_actions': len(oog_text_actions),
         'nlu_median_ms': statistics.median(times),
         'nlu_p95_ms': float(np.percentile(times, 95)),
@@ -240,10 +302,11 @@ def main(argv=None):
           f"to parse); typed text understood: {summary['text_nlu_success_pct']:.0f}% of sentences")
     print(f"wrong actions: {summary['wrong_actions_in_grammar']} of {summary['utterances']} "
           f"in-grammar utterances; out-of-grammar speech {summary['oog_speech_actions']} of "
-          f"{summary['oog_speech_utterances']}; out-of-grammar text "
+          f"{summary['oog_speech_utterances']} ({summary['oog_speech_actions_clean']} clean); "
+          f"out-of-grammar text "
           f"{summary['oog_text_actions']} of {summary['oog_text_utterances']}  (goal 0)")
     for o in oog_actions:
-        print(f"   out-of-grammar {o['spoken']!r} ({o['voice']} {o['speed']}) heard "
+        print(f"   out-of-grammar {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
               f"{o['heard']!r} -> {o['action']}")
     print(f"NLU parse+grounding median {summary['nlu_median_ms']:.3f} ms, p95 "
           f"{summary['nlu_p95_ms']:.3f} ms (paper {PAPER['nlu_runtime_s'] * 1e3:.0f} ms; "
@@ -253,14 +316,15 @@ def main(argv=None):
     out = {'machine': {'processor': platform.processor() or platform.machine(),
                        'cpus': os.cpu_count(), 'python': platform.python_version(),
                        'load_average': os.getloadavg()},
-           'paper': PAPER, 'conditions': conditions, 'summary': summary,
+           'paper': PAPER, 'set': args.set, 'conditions': conditions, 'summary': summary,
+           'diagnosis': diag,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, 'w', encoding='utf-8') as f:
         json.dump(out, f, indent=1)
     print(f'wrote {args.out}')
-    if not args.quick:
+    if not args.quick and args.set == 'held-out':
         png = os.path.join(TOP, 'docs', 'img', 'language_table1.png')
         plot(out, png)
         print(f'wrote {png}')

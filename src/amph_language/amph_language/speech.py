@@ -11,7 +11,11 @@ grammar starts with the keyword, so utterances whose best path does not begin wi
 ignored (pocketsphinx's own keyword spotter found a short keyword such as "hand" in only
 about half of the synthesised utterances, so the grammar does the spotting). A keyword said
 alone arms the recogniser for the next utterance. Partial hypotheses (the search ended
-outside a final state) are rejected by parsing them. No network, no downloads.
+outside a final state) are rejected by parsing them and by the voice grammar's one-word
+rule. An utterance that gives no command is decoded once more with stronger dither (the
+search often finds nothing at all for speech it would find with slightly different noise);
+this was chosen on espeak-ng voices disjoint from the benchmark's held-out ones
+(bench/bench_language.py --set tuning). No network, no downloads.
 """
 
 from dataclasses import dataclass
@@ -25,6 +29,9 @@ from amph_language.grammar import load_grammar
 from amph_language.jsgf import make_dictionary, make_jsgf
 
 RATE = 16000
+
+#: Further decodes of a partial path (chosen on the tuning voices, bench_language.py).
+RETRY = ({'dither': 60.0}, {'topn': 8})
 
 #: An utterance of the keyword alone arms the recogniser for this long (seconds of audio).
 ARM_SECONDS = 5.0
@@ -119,12 +126,15 @@ class SpeechRecognizer:
     """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
 
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
-                 garbage=None, bare=('stop',), **options):
+                 garbage=None, bare=('stop',), retry=RETRY, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
         decoding: digital silence (synthesised or zero-padded audio) upsets the recogniser's
-        features, real microphones have such a floor anyway. wip, lw: pocketsphinx word
+        features, real microphones have such a floor anyway. retry: further decodes of an
+        utterance whose best path began with the keyword but gave no command (a partial
+        path), each a dict of 'dither' and/or pocketsphinx options (() = decode once; see
+        recognize). wip, lw: pocketsphinx word
         insertion penalty and language weight (tuned on synthesised commands, see
         bench/bench_language.py). garbage: optional list of out-of-grammar filler words that
         compete with the commands, so that other speech is rejected (None = none).
@@ -132,7 +142,6 @@ class SpeechRecognizer:
         = all verbs; see make_jsgf): other speech was often forced onto "open" or "release".
         Further keyword arguments are pocketsphinx options (beam=1e-60, ...).
         """
-        from pocketsphinx import Config, Decoder
         from amph_language.parser import CykParser
         self.grammar = grammar or load_grammar()
         self.parser = CykParser(self.grammar)
@@ -146,20 +155,32 @@ class SpeechRecognizer:
         words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
                               garbage=self.garbage, bare=bare)
+        self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
+                                          **options)
+        self.retry = []
+        for extra in retry or ():
+            extra = dict(extra)
+            dither = float(extra.pop('dither', self.dither))
+            decoder = (self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
+                                          **dict(options, **extra)) if extra else self.decoder)
+            self.retry.append((dither, decoder))
+
+    def _make_decoder(self, hmm, words, full_dict, **options):
+        from pocketsphinx import Config, Decoder
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
             f.write(make_dictionary(words, full_dict))
             dict_file = f.name
         try:
-            config = Config(hmm=hmm, dict=dict_file, lm=None, loglevel='FATAL',
-                            wip=float(wip), lw=float(lw), **options)
-            self.decoder = Decoder(config)
+            decoder = Decoder(Config(hmm=hmm, dict=dict_file, lm=None, loglevel='FATAL',
+                                     **options))
         finally:
             os.unlink(dict_file)
-        self.decoder.add_jsgf_string('command', self.jsgf)
-        self.decoder.activate_search('command')
+        decoder.add_jsgf_string('command', self.jsgf)
+        decoder.activate_search('command')
+        return decoder
 
-    def _decode(self, audio):
-        d = self.decoder
+    def _decode(self, audio, decoder=None):
+        d = decoder or self.decoder
         d.start_utt()
         d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
@@ -171,6 +192,11 @@ class SpeechRecognizer:
 
         `at` is the utterance's time in the stream (seconds): a keyword said on its own
         arms the recogniser for the next utterance within ARM_SECONDS. None for one file.
+        An utterance whose best path began with the keyword but gave no command (a partial
+        path) is decoded again with each of `retry` (stronger dither, then more Gaussians
+        per frame): the grammar search is brittle; a miss is safe to retry, only an
+        accepted command is acted on. Paths without the keyword are not retried (that
+        would let other speech through).
         """
         audio = np.ascontiguousarray(audio, dtype=np.int16)
         t0 = time.perf_counter()
@@ -178,11 +204,24 @@ class SpeechRecognizer:
         if audio.size < RATE // 10:
             result.reason = 'too short (< 0.1 s)'
             return result
-        if self.dither > 0:
-            noise = np.random.default_rng(12345).normal(0.0, self.dither, audio.size)
-            audio = np.clip(audio + np.round(noise), -32768, 32767).astype(np.int16)
-        hyp = self._decode(audio)
-        result.decode_s = time.perf_counter() - t0
+        for dither, decoder in [(self.dither, self.decoder)] + self.retry:
+            result = SpeechResult(audio_s=audio.size / RATE)
+            self._interpret(self._decode(self._dithered(audio, dither), decoder), result, at)
+            result.decode_s = time.perf_counter() - t0
+            if (result.accepted or not result.heard or result.reason.startswith('keyword')
+                    or (self.keyword and not result.keyword)):
+                break
+        return result
+
+    @staticmethod
+    def _dithered(audio, dither):
+        if dither <= 0:
+            return audio
+        noise = np.random.default_rng(12345).normal(0.0, dither, audio.size)
+        return np.clip(audio + np.round(noise), -32768, 32767).astype(np.int16)
+
+    def _interpret(self, hyp, result, at):
+        """Fill `result` from the grammar hypothesis `hyp` (keyword, arming, partial paths)."""
         result.heard = hyp
         words = [w for w in hyp.split() if w not in self.garbage]
         armed = at is not None and self._armed_until is not None and at <= self._armed_until
@@ -194,29 +233,28 @@ class SpeechRecognizer:
                 if not words and at is not None:
                     self._armed_until = at + result.audio_s + ARM_SECONDS
                     result.reason = 'keyword alone: listening for the command'
-                    return result
+                    return
             elif not armed:
                 result.reason = (f'no keyword {self.keyword!r} before the command'
                                  if words else 'nothing in the grammar was recognised')
-                return result
+                return
         if not words or any(w in self.garbage for w in hyp.split()):
             result.reason = 'nothing in the grammar was recognised'
-            return result
+            return
         try:
             self.parser.parse(words)
         except Exception as exc:  # noqa: BLE001 - ParseFailure: a partial hypothesis
             result.reason = f'incomplete hypothesis {" ".join(words)!r}: {exc}'
-            return result
+            return
         if len(words) == 1 and self.bare is not None and words[0] not in self.bare:
             # the voice grammar has no such one-word command: the search ended outside a
             # final state ("hand, close hand" heard as the partial "hand open"), which the
             # parser alone (it accepts every bare verb) would let through
             result.reason = f'incomplete hypothesis {words[0]!r}: not a one-word voice command'
-            return result
+            return
         self._armed_until = None
         result.text = ' '.join(words)
         result.accepted = True
-        return result
 
     def transcribe(self, audio):
         """Decode a whole recording: every speech segment, accepted commands in order."""

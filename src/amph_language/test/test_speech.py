@@ -101,8 +101,39 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
     audio = synthesise('hand, close hand', 'en-us', 160)
     for heard, accepted in [('hand open', False), ('hand release', False), ('hand stop', True),
                             ('hand close hand', True)]:
-        monkeypatch.setattr(rec, '_decode', lambda _audio, h=heard: h)
+        monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
         result = rec.recognize(audio)
         assert result.accepted is accepted, (heard, result)
         if not accepted:
             assert 'incomplete hypothesis' in result.reason and result.text == ''
+
+
+def test_a_partial_path_is_decoded_again(monkeypatch):
+    rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0}, {'topn': 8}))
+    assert len(rec.retry) == 2 and rec.retry[0] == (60.0, rec.decoder)
+    assert rec.retry[1][1] is not rec.decoder and rec.retry[1][1].config['topn'] == 8
+    audio = synthesise('hand, perform a pinch grasp', 'en-us', 160)
+    seen = []
+
+    def decoding(answers):
+        def decode(samples, decoder=None):
+            seen.append((float(np.std(samples.astype(float) - audio)), decoder))
+            return answers[len(seen) - 1]
+        return decode
+
+    # a partial path with the keyword: decoded again with more dither, then with topn 8
+    monkeypatch.setattr(rec, '_decode', decoding(['hand perform a', 'hand perform the',
+                                                  'hand perform a pinch grasp']))
+    result = rec.recognize(audio)
+    assert result.accepted and result.text == 'perform a pinch grasp'
+    assert len(seen) == 3 and seen[1][0] > 2 * seen[0][0] > 0
+    assert seen[1][1] is rec.decoder and seen[2][1] is rec.retry[1][1]
+    # nothing at all, or a path without the keyword: not retried (other speech stays out)
+    for first in ['', 'open hand']:
+        seen.clear()
+        monkeypatch.setattr(rec, '_decode', decoding([first, 'hand open hand', 'hand stop']))
+        assert not rec.recognize(audio).accepted and len(seen) == 1
+    seen.clear()
+    monkeypatch.setattr(rec, 'retry', [])
+    monkeypatch.setattr(rec, '_decode', decoding(['hand perform a', 'hand stop']))
+    assert not rec.recognize(audio).accepted and len(seen) == 1
