@@ -37,7 +37,7 @@ class ObjectSpec:
 
 
 # Placements (palm frame: x out of the palm, y to the thumb, z along the fingers) were tuned
-# with grasp trials against the posture table (the spoon and dice again once the trials ran
+# with grasp trials against the posture table (the spoon, dice and banana again once the trials ran
 # the hand controller's pre-shape sequence); see bench/bench_sim.py for the outcome.
 OBJECTS = {spec.name: spec for spec in (
     ObjectSpec('013_apple', 'spherical', 0.068, (0.78, 0.10, 0.08, 1.0), False,
@@ -57,7 +57,7 @@ OBJECTS = {spec.name: spec for spec in (
     ObjectSpec('062_dice', 'pinch', 0.0052, (0.96, 0.95, 0.90, 1.0), False,
                place=(0.084, 0.03, 0.116), stand=0.012),
     ObjectSpec('011_banana', 'tripod', 0.066, (0.95, 0.82, 0.20, 1.0), True,
-               yaw=1.57, place=(0.105, 0.02, 0.11), stand=0.012),
+               yaw=1.57, place=(0.11, 0.02, 0.11), stand=0.012),
 )}
 OBJECT_NAMES = tuple(OBJECTS)
 
