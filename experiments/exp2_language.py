@@ -1,14 +1,14 @@
 """The paper's experiment 2 (Table 1) through the running system: speech in, commands out.
 
-    python experiments/exp2_language.py [--conditions 0,2] [--speedup 2] [--sets trained,untrained]
+    python experiments/exp2_language.py [--conditions 0,2] [--order voice] [--sets trained,untrained]
 
 The real nodes run as processes (amph_control.bringup.Supervisor): speech_node (source
 topic), nlu_node and hand_controller. This script synthesises each sentence of
 bench/bench_language.py ("hand, <sentence>", espeak-ng through amph_language.synth, the
 bench's voices/speeds/noise `CONDITIONS`), plays it as 16 kHz audio on /speech/audio
 (std_msgs/Int16MultiArray, 0.1 s chunks, in real time as a microphone would (`--speedup`),
-followed by quiet background noise so the recogniser's endpointer closes the utterance), and
-watches
+then the microphone keeps streaming quiet background noise (std 3 of 32768: with std >= 8
+the recogniser's endpointer never closes an utterance and sentences merge), and watches
 /speech/text, /nlu/result and /hand/command. Per utterance:
 
 - success: the nlu node sent the sentence's command on /hand/command (action, grasp);
@@ -17,8 +17,9 @@ watches
 - fail-speech: nothing heard, or heard something else and no command.
 
 The default is a reduced set: 2 conditions (en-us 160 wpm and en-us+f3 175 wpm, no noise)
-x the 37 sentences (14 trained in the paper, 23 untrained). Prints the table, writes
-out/bench/exp2_language.json and docs/img/exp2_language.png.
+x the 37 sentences (14 trained in the paper, 23 untrained), one voice's session after the
+other (`--order interleaved` alternates the voices sentence by sentence). Prints the table,
+writes out/bench/exp2_language.json and docs/img/exp2_language.png.
 """
 
 import argparse
@@ -38,6 +39,7 @@ from bench_language import CONDITIONS, normalise, PAPER, TRAINED, UNTRAINED  # n
 
 RATE = 16000
 CHUNK = 1600
+ROOM_NOISE = 3.0        # std of the quiet background (int16); >= 8 the endpointer never closes
 
 
 def machine():
@@ -106,6 +108,12 @@ class Listener:
             t_next += period
             time.sleep(max(0.0, t_next - time.monotonic()))
 
+    def room(self, seconds, speedup, rng, until=None):
+        """Keep the microphone going: quiet room noise for `seconds` or until `until()`."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not (until and until()):
+            self.play(np.round(rng.normal(0.0, ROOM_NOISE, CHUNK)), speedup)
+
     def close(self):
         self.executor.shutdown()
         self.thread.join(timeout=5)
@@ -122,7 +130,7 @@ def utterance_audio(sentence, cond, seed, tail_s):
     if noise:
         audio = add_noise(audio, noise[1], rng, kind=noise[0])
     # quiet room noise after the sentence: the endpointer needs non-speech to close it
-    tail = np.round(rng.normal(0.0, 20.0, int(tail_s * RATE)))
+    tail = np.round(rng.normal(0.0, ROOM_NOISE, int(tail_s * RATE)))
     return (np.clip(np.concatenate([np.asarray(audio, dtype=float), tail]), -32768, 32767),
             len(audio))
 
@@ -176,39 +184,49 @@ def run(args):
         warm, _ = utterance_audio('open hand', conditions[0], 0, args.tail)
         t0 = time.monotonic()
         listener.play(warm, args.speedup)
-        wait_until(lambda: any(k == 'heard' for _, k, _ in listener.since(t0)), 60.0, 0.05)
-        time.sleep(args.quiet)
-        print(f"{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}")
-        for k, (sentence, expected, which) in enumerate(sentences):
-            outs = []
-            for i, cond in enumerate(conditions):
-                audio, n_spoken = utterance_audio(sentence, cond, 1000 * k + i, args.tail)
-                t0 = time.monotonic()
-                listener.play(audio, args.speedup)
-                t_end = t0 + n_spoken / RATE / args.speedup     # the sentence (+ pad) ended
-                want = expected_command(expected)
+        room = np.random.default_rng(0)
+        listener.room(60.0, args.speedup, room,
+                      until=lambda: any(k == 'heard' for _, k, _ in listener.since(t0)))
+        listener.room(args.quiet, args.speedup, room)
+        outs = [[] for _ in sentences]
+        if args.order == 'voice':         # one speaker's session after the other
+            plan_ = [(i, k) for i in range(len(conditions)) for k in range(len(sentences))]
+        else:                             # voices alternate, sentence by sentence
+            plan_ = [(i, k) for k in range(len(sentences)) for i in range(len(conditions))]
+        for i, k in plan_:
+            sentence, expected, which = sentences[k]
+            cond = conditions[i]
+            audio, n_spoken = utterance_audio(sentence, cond, 1000 * k + i, args.tail)
+            t0 = time.monotonic()
+            listener.play(audio, args.speedup)
+            t_end = t0 + n_spoken / RATE / args.speedup     # the sentence (+ pad) ended
+            want = expected_command(expected)
 
-                def settled():
-                    ev = listener.since(t0)
-                    return any(kind == 'command' and (p[0], p[1]) == want for _, kind, p in ev)
-                wait_until(settled, args.timeout, 0.02)
-                time.sleep(args.quiet)            # a wrong or second command would come now
-                o = judge(sentence, expected, listener.since(t0))
-                o.update({'voice': cond[0], 'speed': cond[1], 'noise': cond[2],
-                          'audio_s': round(len(audio) / RATE, 2),
-                          'played_s': round(t_end - t0, 2)})
-                cmd_t = [t for t, kind, p in listener.since(t0)
-                         if kind == 'command' and (p[0], p[1]) == want]
-                o['command_after_audio_end_s'] = round(cmd_t[0] - t_end, 3) if cmd_t else None
-                outs.append(o)
-            n = len(outs)
+            def settled():                    # the speech node heard it (or the NLU said)
+                return bool(listener.since(t0))
+            # the microphone keeps streaming while the nodes decide (as a live one does)
+            listener.room(args.timeout, args.speedup, room, until=settled)
+            listener.room(args.quiet, args.speedup, room)   # a (second) command comes now
+            o = judge(sentence, expected, listener.since(t0))
+            o.update({'voice': cond[0], 'speed': cond[1], 'noise': cond[2],
+                      'audio_s': round(len(audio) / RATE, 2)})
+            cmd_t = [t for t, kind, p in listener.since(t0)
+                     if kind == 'command' and (p[0], p[1]) == want]
+            o['command_after_audio_end_s'] = round(cmd_t[0] - t_end, 3) if cmd_t else None
+            outs[k].append(o)
+            print(f'  {cond[0]:>10} {cond[1]} {sentence!r}: {o["result"]}'
+                  + (' (WRONG ACTION)' if o['wrong_action'] else '')
+                  + (f' heard {o["heard"]}' if o['result'] != 'success' else ''), flush=True)
+        print(f"{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}")
+        for (sentence, expected, which), o_k in zip(sentences, outs):
+            n = len(o_k)
             rows.append({'sentence': sentence, 'set': which, 'n': n,
-                         'success': 100.0 * sum(o['result'] == 'success' for o in outs) / n,
+                         'success': 100.0 * sum(o['result'] == 'success' for o in o_k) / n,
                          'fail_speech': 100.0 * sum(o['result'] == 'fail_speech'
-                                                    for o in outs) / n,
-                         'fail_parse': 100.0 * sum(o['result'] == 'fail_parse' for o in outs) / n,
-                         'wrong_actions': sum(o['wrong_action'] for o in outs),
-                         'utterances': outs})
+                                                    for o in o_k) / n,
+                         'fail_parse': 100.0 * sum(o['result'] == 'fail_parse' for o in o_k) / n,
+                         'wrong_actions': sum(o['wrong_action'] for o in o_k),
+                         'utterances': o_k})
             r = rows[-1]
             print(f"{('* ' if which == 'trained' else '') + sentence:40s} {r['success']:6.0f} "
                   f"{r['fail_speech']:6.0f} {r['fail_parse']:6.0f} {r['wrong_actions']:6d}",
@@ -231,9 +249,14 @@ def run(args):
                'untrained_fail_parse_pct': mean('fail_parse', 'untrained'),
                'wrong_actions': sum(r['wrong_actions'] for r in rows),
                'utterances': sum(r['n'] for r in rows),
-               'command_after_audio_end_median_s': (float(np.median(lat)) if lat else None)}
+               'command_after_audio_end_median_s': (float(np.median(lat)) if lat else None),
+               'success_pct_by_voice': {
+                   f'{c[0]} {c[1]}': 100.0 * float(np.mean(
+                       [o['result'] == 'success' for r in rows for o in r['utterances']
+                        if (o['voice'], o['speed']) == (c[0], c[1])])) for c in conditions}}
     return {'machine': machine(), 'how': __doc__.split('\n\n')[1].replace('\n', ' '),
-            'conditions': conditions, 'speedup': args.speedup, 'paper': PAPER,
+            'conditions': conditions, 'speedup': args.speedup, 'order': args.order,
+            'paper': PAPER,
             'summary': summary, 'sentences': rows, 'exit_codes': codes,
             'total_s': round(time.time() - t_begin, 1)}
 
@@ -281,10 +304,13 @@ def main(argv=None):
     parser.add_argument('--speedup', type=float, default=1.0,
                         help='audio played this many times faster than real time (above 1 '
                         "the speech node's 10-message queue overflows while it decodes)")
+    parser.add_argument('--order', choices=('voice', 'interleaved'), default='voice',
+                        help='voice: each voice says every sentence in one session; '
+                        'interleaved: voices alternate sentence by sentence')
     parser.add_argument('--tail', type=float, default=0.8, help='seconds of quiet after each')
     parser.add_argument('--timeout', type=float, default=4.0,
                         help='seconds after the audio to wait for the command')
-    parser.add_argument('--quiet', type=float, default=0.3,
+    parser.add_argument('--quiet', type=float, default=0.6,
                         help='seconds more to catch a second (wrong) command')
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'exp2_language.json'))
     parser.add_argument('--plot', default=os.path.join(TOP, 'docs', 'img', 'exp2_language.png'))
