@@ -14,10 +14,9 @@ from amph_common.node_main import run_node
 from amph_msgs.msg import GraspExample
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from amph_perception.vision.dataset import DatasetStore, example_key
-from amph_perception.vision.ros_convert import example_meta, stamp_ns, store_example
+from amph_perception.vision.dataset import DatasetStore
+from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
 
 DEFAULT_DIR = os.path.join('~', '.local', 'share', 'amph', 'examples')
 
@@ -35,37 +34,27 @@ class DatasetRecorderNode(Node):
             'history_depth', 100, ParameterDescriptor(
                 description='examples queued (and, transient local, taken from the '
                             "collector's history on start)")).value)
-        self.store = DatasetStore(os.path.expanduser(folder))
-        self.known = self.store.stored_keys()
-        self.stored = 0
-        self.duplicates = 0
+        self.intake = ExampleIntake(DatasetStore(os.path.expanduser(folder)))
         # Reliable and transient local: a restarted recorder receives the examples the
         # collector published while it was down; a deep queue so a burst is not
         # overwritten while the previous ones are being fsynced.
-        qos = QoSProfile(depth=max(1, depth), reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(GraspExample, '/grasp/example', self._on_example, qos)
-        self.get_logger().info(f'recording examples into {self.store.root} '
-                               f'({len(self.known)} there already)')
+        self.create_subscription(GraspExample, '/grasp/example', self._on_example,
+                                 example_qos(depth))
+        self.get_logger().info(f'recording examples into {self.intake.store.root} '
+                               f'({len(self.intake.known)} there already)')
+
+    @property
+    def stored(self):
+        """Examples stored since start."""
+        return self.intake.stored
+
+    @property
+    def duplicates(self):
+        """Re-sent examples skipped since start."""
+        return self.intake.duplicates
 
     def _on_example(self, msg):
-        key = example_key({'example_stamp_ns': stamp_ns(msg.header.stamp),
-                           'image_stamp_ns': stamp_ns(msg.image.header.stamp)})
-        if key is not None and key in self.known:
-            self.duplicates += 1
-            self.get_logger().info(f'example {msg.grasp}@{key[0]} already stored: skipped')
-            return
-        try:
-            ex = store_example(self.store, msg)
-        except (ValueError, OSError) as exc:
-            self.get_logger().warning(f'example refused: {exc}')
-            return
-        if key is None:
-            key = example_key(example_meta(msg))
-        if key is not None:
-            self.known.add(key)
-        self.stored += 1
-        self.get_logger().info(f'stored {ex.grasp}/{ex.id}')
+        log_intake(self.get_logger(), *self.intake.take(msg))
 
 
 def main(args=None):

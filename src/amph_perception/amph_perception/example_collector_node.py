@@ -14,13 +14,12 @@ from amph_common.node_main import run_node
 from amph_msgs.msg import GraspExample, GraspLabel, GraspPrediction, HandCommand
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from amph_perception.vision.collector import ExampleCollector
-from amph_perception.vision.ros_convert import stamp_ns
+from amph_perception.vision.ros_convert import example_qos, stamp_ns
 
 
 class ExampleCollectorNode(Node):
@@ -44,10 +43,7 @@ class ExampleCollectorNode(Node):
         self.object_name = ''
         self.sent = 0
         reliable = QoSProfile(depth=10)
-        self.pub = self.create_publisher(
-            GraspExample, '/grasp/example',
-            QoSProfile(depth=max(1, depth), reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.pub = self.create_publisher(GraspExample, '/grasp/example', example_qos(depth))
         self.create_subscription(Image, '/camera/image_raw', self._on_image,
                                  qos_profile_sensor_data)
         self.create_subscription(GraspPrediction, '/grasp/prediction', self._on_prediction,

@@ -24,7 +24,7 @@ from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import load_model_file, model_to_bytes
 from amph_perception.vision.models import ARCHITECTURES
 from amph_perception.vision.retrain import RetrainEngine, RetrainError
-from amph_perception.vision.ros_convert import store_example
+from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
 from amph_perception.vision.versions import ModelVersions
 
 MODEL_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -55,6 +55,8 @@ class TrainerNode(Node):
         train_on_start = param('train_on_start', False, 'run a FULL retrain at start when '
                                'there is no model yet')
         threads = param('threads', 1, 'torch threads used for training')
+        depth = param('history_depth', 100, "examples queued (and, transient local, taken "
+                      "from the collector's history on start; those stored already skipped)")
         import torch
         torch.set_num_threads(max(1, int(threads)))
         if arch not in ARCHITECTURES:
@@ -64,10 +66,10 @@ class TrainerNode(Node):
         self.store = DatasetStore(os.path.expanduser(data_dir))
         self.versions = ModelVersions(os.path.expanduser(models_dir))
         self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest)
-        self.stored = 0
+        self.intake = ExampleIntake(self.store)
         self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)
         self.create_subscription(GraspExample, '/grasp/example', self._on_example,
-                                 QoSProfile(depth=100),
+                                 example_qos(depth),
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Retrain, '/trainer/retrain', self._on_retrain,
                             callback_group=MutuallyExclusiveCallbackGroup())
@@ -104,14 +106,13 @@ class TrainerNode(Node):
         self.model_pub.publish(msg)
         self.get_logger().info(f'published model {version} ({arch}, {len(data)} bytes)')
 
+    @property
+    def stored(self):
+        """Examples stored since start."""
+        return self.intake.stored
+
     def _on_example(self, msg):
-        try:
-            ex = store_example(self.store, msg)
-        except (ValueError, OSError) as exc:
-            self.get_logger().warning(f'example refused: {exc}')
-            return
-        self.stored += 1
-        self.get_logger().info(f'stored example {ex.grasp}/{ex.id}')
+        log_intake(self.get_logger(), *self.intake.take(msg))
 
     def _train(self, mode, newest):
         """Train (worker thread); return (Outcome or None, message)."""

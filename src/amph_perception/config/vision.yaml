@@ -17,9 +17,11 @@ example_collector:
     buffer_frames: 90         # ~6 s at 15 Hz
     decision_window: 10.0     # seconds a CLOSE decision stays the labelled frame
     stamp_tolerance: 0.005
+    history_depth: 100        # examples kept for a recorder or trainer that (re)starts later
 dataset_recorder:
   ros__parameters:
     dataset_dir: ~/.local/share/amph/examples
+    history_depth: 100        # examples re-sent by the collector after a restart (skipped if stored)
 trainer_node:
   ros__parameters:
     dataset_dir: ~/.local/share/amph/trainer/dataset

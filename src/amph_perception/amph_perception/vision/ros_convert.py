@@ -4,6 +4,7 @@ from amph_common import GRASPS
 import numpy as np
 from sensor_msgs.msg import Image
 
+from amph_perception.vision.dataset import example_key
 from amph_perception.vision.preprocess import image_from_fields
 
 
@@ -52,3 +53,47 @@ def store_example(store, msg):
     """Store an amph_msgs/GraspExample in a DatasetStore; ValueError when refused."""
     rgb = msg_to_rgb(msg.image)
     return store.add(rgb, msg.grasp, example_meta(msg))
+
+
+class ExampleIntake:
+    """Stores /grasp/example messages in a DatasetStore, each once.
+
+    The example collector publishes transient local with a history, so a subscriber that
+    (re)starts receives examples again; those already on disk (same example and image stamp,
+    read from the sidecars at start) are skipped. Used by the dataset recorder and the trainer.
+    """
+
+    def __init__(self, store):
+        """Read the keys of what `store` holds already."""
+        self.store = store
+        self.known = store.stored_keys()
+        self.stored = 0
+        self.duplicates = 0
+
+    def take(self, msg):
+        """Store `msg` unless known; return (kind, line): kind is stored, duplicate or refused."""
+        key = example_key({'example_stamp_ns': stamp_ns(msg.header.stamp),
+                           'image_stamp_ns': stamp_ns(msg.image.header.stamp)})
+        if key is not None and key in self.known:
+            self.duplicates += 1
+            return 'duplicate', f'example {msg.grasp}@{key[0]} already stored: skipped'
+        try:
+            ex = store_example(self.store, msg)
+        except (ValueError, OSError) as exc:
+            return 'refused', f'example refused: {exc}'
+        if key is not None:
+            self.known.add(key)
+        self.stored += 1
+        return 'stored', f'stored {ex.grasp}/{ex.id}'
+
+
+def example_qos(depth):
+    """Return the QoS of /grasp/example: reliable, transient local, `depth` of history."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=max(1, int(depth)), reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def log_intake(logger, kind, line):
+    """Log an ExampleIntake result: refusals as warnings, the rest as info."""
+    (logger.warning if kind == 'refused' else logger.info)(line)
