@@ -3,7 +3,9 @@
 Subscribes /hand/setpoints (six motor targets), /hand/command (STOP freezes the motors at
 once) and /hand/status (motors_enabled=false disables them); publishes /hand/motor_states,
 /joint_states, /camera/image_raw and /sim/object; serves /sim/place_object and /sim/reset.
-Physics runs in real time at `physics_rate_hz`, headless unless `gui` is true.
+/sim/place_object offers objects and /sim/check_hold judges the hand as grasp_trial does
+(amph_sim.trial.offer, check_hold). Physics runs in real time at `physics_rate_hz`,
+headless unless `gui` is true.
 """
 
 import math
@@ -80,6 +82,8 @@ class SimulatorNode(Node):
         if not (iterations > 0 and math.isfinite(residual) and residual >= 0):
             raise ValueError('solver_iterations must be > 0 and solver_residual >= 0')
         from amph_sim.world import World   # pybullet starts here, after the parameters
+        from amph_sim import trial
+        self.trial = trial                 # offer and check_hold, as grasp_trial does
         self.world = World(gui=gui, timestep=1.0 / self.rate, solver_iterations=iterations,
                            hinge_friction=friction, solver_residual=residual)
         self.limits = load_postures().limits
@@ -146,7 +150,11 @@ class SimulatorNode(Node):
         self.world.model.set_enabled(msg.motors_enabled)
 
     def place(self, name, randomize, seed):
-        """Place (or with '' remove) the object; return (success, message)."""
+        """Place (or with '' remove) the object; return (success, message).
+
+        As a grasp trial does (amph_sim.trial.offer): the hand opens at once, the object
+        stands at its own offer pose (jittered by `seed` when randomize) and rests 0.1 s.
+        """
         name = str(name).strip()
         if not name:
             self.world.remove_object()
@@ -154,7 +162,8 @@ class SimulatorNode(Node):
             return True, 'object removed'
         if name not in OBJECT_NAMES:
             return False, f'unknown object {name!r}; valid: {", ".join(OBJECT_NAMES)}'
-        self.world.place_object(name, randomize=randomize, seed=seed)
+        self.trial.offer(self.world, name, seed, randomize=randomize)
+        self._resync()
         self._publish_object()
         return True, f'placed {name}' + (f' (random pose, seed {seed})' if randomize else '')
 
@@ -168,20 +177,24 @@ class SimulatorNode(Node):
     def _on_reset(self, request, response):
         del request
         name = self.world.object_name
-        self.world.reset_hand()
         if name:
-            self.world.place_object(name)
+            self.trial.offer(self.world, name, 0, randomize=False)
+        else:
+            self.world.reset_hand()
+        self._resync()
         response.success, response.message = True, 'hand opened' + (
             f', {name} back at its nominal pose' if name else '')
         return response
 
     def _on_check_hold(self, request, response):
         del request
-        from amph_sim.trial import check_hold
-        response.success, response.message = check_hold(self.world)
-        self._start_wall = time.monotonic()      # the check ran physics itself
-        self._start_sim = self.world.sim_time
+        response.success, response.message = self.trial.check_hold(self.world)
+        self._resync()                            # the check ran physics itself
         return response
+
+    def _resync(self):
+        self._start_wall = time.monotonic()
+        self._start_sim = self.world.sim_time
 
     # ---------------------------------------------------------- outputs
     def _on_physics(self):

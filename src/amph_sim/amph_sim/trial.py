@@ -94,38 +94,42 @@ def lift_hand(world, start, height, seconds=1.0):
     return np.array(world.hand_position)
 
 
-def check_hold(world, hold_s=0.5):
-    """Lift the hand as it is, hold, judge, and lower it back; return (held, message).
+def offer(world, name, seed, randomize=True):
+    """Open the hand at once and offer `name` at a trial's pose (seeded); return the spec.
 
-    The live simulator's version of a trial's test: the object counts as held when it moved
-    less than HELD_TOLERANCE_M relative to the palm while lifted LIFT_M off its stand.
-    """
-    if world.object_position() is None:
-        return False, 'no object in front of the palm'
-    before = _palm_relative(world)
-    start = np.array(world.hand_position)
-    lifted = lift_hand(world, start, LIFT_M)
-    world.step(int(hold_s / world.timestep))
-    moved = float(np.linalg.norm(_palm_relative(world) - before))
-    lift_hand(world, lifted, -LIFT_M)
-    held = moved < HELD_TOLERANCE_M
-    return held, (f'{"held" if held else "dropped"}: moved {moved * 100:.1f} cm relative to '
-                  f'the palm while lifted {LIFT_M * 100:.0f} cm')
-
-
-def run_trial(world, name, grasp, seed, table=None, snapshot=None):
-    """Run one trial of `grasp` (a posture of `table`) on object `name`; return a dict.
-
-    snapshot(world) is called once while the object is lifted (for pictures).
+    The pose is the object's own (objects.py: its place or offset in the palm frame, yaw
+    and stand), jittered by `seed` when randomize; the object then rests 0.1 s on its stand.
+    grasp_trial and the live simulator's /sim/place_object both offer objects this way.
     """
     world.reset_hand()
-    world.place_object(name, randomize=True, seed=seed)
+    spec = world.place_object(name, randomize=randomize, seed=seed)
     world.step(24)
-    execute_grasp(world, grasp, table)
-    world.step(int(0.2 / world.timestep))
+    return spec
+
+
+def settle(world, timeout_s=1.0):
+    """Step until the motors have stopped (or timeout_s of simulated time); return seconds."""
+    t = 0.0
+    while t < timeout_s and not all(abs(world.model.motors[m].speed) < 0.05
+                                    for m in MOTOR_NAMES):
+        world.step(4)
+        t += 4 * world.timestep
+    return t
+
+
+def lift_and_shake(world, snapshot=None):
+    """Judge the grasp as it is: lift LIFT_M, shake, hold; return a dict (hand stays up).
+
+    0.2 s after the grasp closed, the palm-relative object position is taken; the hand
+    lifts LIFT_M in 1 s, (snapshot(world) after 0.3 s), shakes +-SHAKE_M at SHAKE_HZ along
+    each axis in turn, then holds still 0.5 s. held: the object moved less than
+    HELD_TOLERANCE_M relative to the palm. Keys: held, moved_m, worst_m, height_m, lifted
+    (the hand's lifted position).
+    """
+    dt = world.timestep
+    world.step(int(0.2 / dt))
     closed = _palm_relative(world)        # the grasp as it sits when the hand has closed
     start = np.array(world.hand_position)
-    dt = world.timestep
     lifted = lift_hand(world, start, LIFT_M)
     if snapshot:
         world.step(int(0.3 / dt))
@@ -143,6 +147,35 @@ def run_trial(world, name, grasp, seed, table=None, snapshot=None):
     world.step(int(0.5 / dt))
     moved = float(np.linalg.norm(_palm_relative(world) - closed))
     height = float(world.object_position()[2] - start[2])
-    held = moved < HELD_TOLERANCE_M
-    return dict(object=name, seed=seed, held=bool(held), moved_m=round(moved, 4),
-                worst_m=round(max(worst, moved), 4), height_m=round(height, 4))
+    return dict(held=bool(moved < HELD_TOLERANCE_M), moved_m=round(moved, 4),
+                worst_m=round(max(worst, moved), 4), height_m=round(height, 4),
+                lifted=lifted)
+
+
+def check_hold(world):
+    """Judge the hand as it is, as a grasp trial does (the live simulator's hold test).
+
+    Waits (at most 1 s simulated) for the motors to stop, then lift_and_shake, exactly as
+    run_trial judges; lowers the hand back. Returns (held, message).
+    """
+    if world.object_position() is None:
+        return False, 'no object in front of the palm'
+    settle(world)
+    result = lift_and_shake(world)
+    lift_hand(world, result['lifted'], -LIFT_M)
+    return result['held'], (
+        f'{"held" if result["held"] else "dropped"}: moved {result["moved_m"] * 100:.1f} cm '
+        f'relative to the palm while lifted {LIFT_M * 100:.0f} cm and shaken '
+        f'(+-{SHAKE_M * 100:.0f} cm at {SHAKE_HZ:g} Hz)')
+
+
+def run_trial(world, name, grasp, seed, table=None, snapshot=None):
+    """Run one trial of `grasp` (a posture of `table`) on object `name`; return a dict.
+
+    snapshot(world) is called once while the object is lifted (for pictures).
+    """
+    offer(world, name, seed)
+    execute_grasp(world, grasp, table)
+    result = lift_and_shake(world, snapshot)
+    del result['lifted']
+    return dict(object=name, seed=seed, **result)

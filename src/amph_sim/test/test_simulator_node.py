@@ -154,6 +154,30 @@ def test_place_object_and_reset(ros):
     assert wait_for(lambda: probe.objects[-1] == '')
 
 
+def test_place_offers_the_object_as_a_grasp_trial_does(ros):
+    from amph_sim import trial
+    from amph_sim.world import World
+    sim, probe = ros
+    assert wait_for(lambda: probe.motors is not None)
+    probe.setpoints(index_flex=3.0, thumb_rotation=1.0)      # a hand left half closed
+    assert wait_for(lambda: probe.motor('index_flex') > 1.0, 15)
+    assert call(probe.place, PlaceObject.Request(object_name='009_gelatin_box',
+                                                 randomize=True, seed=7)).success
+    # The hand opened at once (motors and fingers), and the box stands where a trial
+    # with the same seed offers it, in the palm frame.
+    assert all(abs(v) < 1e-6 for v in sim.world.model.setpoints.values())
+    live, angles = trial._palm_relative(sim.world), sim.world.read_joints()
+    world = World()
+    try:
+        trial.offer(world, '009_gelatin_box', 7)
+        offline, open_angles = trial._palm_relative(world), world.read_joints()
+    finally:
+        world.close()
+    assert math.dist(live, offline) < 0.003
+    assert max(abs(angles[j] - open_angles[j]) for j in angles) < 0.05
+    assert call(probe.place, PlaceObject.Request(object_name='')).success
+
+
 def test_stop_freezes_at_once_and_status_disables(ros):
     sim, probe = ros
     probe.setpoints(middle_flex=6.0)
@@ -182,6 +206,7 @@ def test_check_hold_judges_the_live_hand(ros):
     assert res.success
     start = sim.world.hand_position
     res = call(probe.check_hold, Trigger.Request(), timeout=30.0)
-    # An open hand lifts away from the mug, which stays on its stand: dropped.
-    assert not res.success and res.message.startswith('dropped')
+    # An open hand lifts away from the mug, which stays on its stand: dropped (judged as
+    # a grasp trial judges: lifted and shaken).
+    assert not res.success and res.message.startswith('dropped') and 'shaken' in res.message
     assert math.dist(sim.world.hand_position, start) < 1e-3, 'the hand is lowered back'
