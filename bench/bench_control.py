@@ -20,22 +20,16 @@
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import sys
 import threading
 import time
 
 from amph_common.testing import wait_until
+from benchlib import machine, write_json
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def machine():
-    return {'processor': platform.processor() or platform.machine(), 'cpus': os.cpu_count(),
-            'python': platform.python_version(), 'platform': platform.platform()}
 
 
 def summary(values_s):
@@ -413,11 +407,7 @@ def main(argv=None):
               f"{s['worst_settle_s']:9.3f} {p['worst_final_error_rad']:15.4f} "
               f"{s['worst_final_error_rad']:12.4f} {r['worst_arrival_s']:14.3f} "
               f"{r['worst_lag_rad']:8.3f}")
-    os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
-    path = os.path.join(TOP, 'out', 'bench', 'control.json')
-    with open(path, 'w', encoding='utf-8') as stream:
-        json.dump(report, stream, indent=2)
-    print(f'wrote {path}')
+    write_json(report, os.path.join(TOP, 'out', 'bench', 'control.json'), indent=2)
     return 0
 
 

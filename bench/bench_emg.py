@@ -13,9 +13,7 @@
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import sys
 import threading
@@ -29,6 +27,7 @@ from amph_perception.emg.dataset import default_data_dir, load_recordings
 from amph_perception.emg.evaluate import evaluate
 from amph_perception.emg.sources import ReplaySource
 from amph_perception.emg.stream import StreamDecoder
+from benchlib import machine, write_json
 
 ACTIVE = ('fist', 'spread', 'wave_in', 'wave_out')
 GESTURES = ('rest',) + ACTIVE
@@ -227,8 +226,7 @@ def main(argv=None):
                     '(docs/img/emg_realign.png)')
     args = ap.parse_args(argv)
     recs = load_recordings(args.data)
-    result = {'machine': {'processor': platform.processor() or platform.machine(),
-                          'cpu_count': os.cpu_count(), 'python': platform.python_version()}}
+    result = {'machine': machine()}
 
     t = time.perf_counter()
     result['accuracy'] = evaluate(recs, calibration_gesture='fist')
@@ -292,10 +290,7 @@ def main(argv=None):
     if args.plot:
         plot(recs, result, args.plot)
         print(f'wrote {args.plot}')
-    os.makedirs(os.path.dirname(args.out) or '.', exist_ok=True)
-    with open(args.out, 'w') as fh:
-        json.dump(result, fh, indent=2)
-    print(f'wrote {args.out}')
+    write_json(result, args.out, indent=2)
     return 0
 
 

@@ -8,15 +8,15 @@ run: the same scene stepped by bare pybullet, without the tendon/motor model.
 """
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TOP = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(TOP, 'src', 'amph_sim'))
+
+from benchlib import machine, write_json  # noqa: E402
 
 
 def real_time_factor(seconds=10.0, hand_params=None, **world_options):
@@ -172,10 +172,8 @@ def main():
     out_dir = os.path.join(TOP, 'out', 'sim')
     os.makedirs(out_dir, exist_ok=True)
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
-    machine = dict(processor=platform.processor() or platform.machine(),
-                   cpu_count=os.cpu_count(), python=platform.python_version(),
-                   load_average_1min=round(os.getloadavg()[0], 2))
-    print(f'machine: {machine}')
+    machine_info = machine()
+    print(f'machine: {machine_info}')
     from amph_sim.tendon import HandParams
     before, before_bare = real_time_factor(solver_residual=1e-7)
     print(f'real-time factor, previous solver setting (all 50 iterations every step): '
@@ -197,8 +195,8 @@ def main():
     for r in rows:
         print(f'| {r["object"]} | {r["grasp"]} | {r["held"]}/{r["trials"]} | '
               f'{100 * r["success"]:.0f} % |')
-    machine['load_average_1min_end'] = round(os.getloadavg()[0], 2)
-    result = dict(machine=machine, real_time_factor=round(tendon, 2),
+    machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)
+    result = dict(machine=machine_info, real_time_factor=round(tendon, 2),
                   baseline_bare_pybullet_rtf=round(bare, 2), rtf_goal=20,
                   real_time_factor_previous_settings=round(before, 2),
                   baseline_bare_pybullet_rtf_previous_settings=round(before_bare, 2),
@@ -213,10 +211,7 @@ def main():
         if picture:
             shutil.copy(picture, os.path.join(TOP, 'docs', 'img', 'sim_grasps.png'))
         dataset_montage(os.path.join(TOP, 'docs', 'img', 'sim_dataset.png'))
-    path = os.path.join(TOP, 'out', 'bench', 'bench_sim.json')
-    with open(path, 'w', encoding='utf-8') as f:
-        json.dump(result, f, indent=1)
-    print(f'wrote {path}')
+    write_json(result, os.path.join(TOP, 'out', 'bench', 'bench_sim.json'))
 
 
 if __name__ == '__main__':

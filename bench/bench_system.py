@@ -39,7 +39,6 @@ transient-local history, none twice.
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import threading
@@ -50,17 +49,11 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from amph_common.testing import wait_until  # noqa: E402
 from bench_control import summary  # noqa: E402  (same statistics as the control bench)
+from benchlib import machine, write_json  # noqa: E402
 
 ONSET_GESTURES = ('fist', 'spread')          # the gesture node's default command map
 SENTENCES = ('perform a tripod grasp', 'open the hand')
 GRASPS = ('cylindrical', 'spherical', 'hook', 'lateral', 'pinch', 'tripod')
-
-
-def machine():
-    load = os.getloadavg()
-    return {'processor': platform.processor() or platform.machine(), 'cpus': os.cpu_count(),
-            'platform': platform.platform(), 'python': platform.python_version(),
-            'load_average_1_5_15': [round(v, 2) for v in load]}
 
 
 def emg_script(pairs, seed=0, rest_s=1.0, hold_s=1.0):
@@ -995,10 +988,7 @@ def main(argv=None):
         for k in s['kills']:
             print('kill/restart:', {key: v for key, v in k.items()
                                     if key != 'commands_seen_since_kill'})
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, 'w', encoding='utf-8') as stream:
-        json.dump(report, stream, indent=2)
-    print(f'wrote {args.out}')
+    write_json(report, args.out, indent=2)
     return 0
 
 

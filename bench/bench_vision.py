@@ -15,7 +15,6 @@ import argparse
 import json
 import multiprocessing as mp
 import os
-import platform
 import resource
 import sys
 import time
@@ -23,6 +22,8 @@ import time
 import numpy as np
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+from benchlib import machine, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
 # The paper's figures (Esponda & Howard 2018): p(desired grasp) before / after 20 / after 120.
 PAPER = {'011_banana': {0: 0.0, 20: 0.16, 120: 0.78}, '031_spoon': {0: 0.0, 120: 0.45},
@@ -315,9 +316,7 @@ def main(argv=None):
     x, y, objs = x[order], y[order], objs[order]
     print(f'data: {data_info["kind"]}: {len(y)} training images, {len(yt)} held-out',
           flush=True)
-    result = {'machine': {'processor': platform.processor() or platform.machine(),
-                          'cpu_count': os.cpu_count(), 'python': sys.version.split()[0],
-                          'load_average_at_start': os.getloadavg()},
+    result = {'machine': machine(),
               'data': dict(data_info, n_train=int(len(y)), n_test=int(len(yt)),
                            per_object_train={o: int((objs == o).sum()) for o in set(objs)}),
               'paper': PAPER, 'models': {}, 'speed': {}}
@@ -364,11 +363,9 @@ def main(argv=None):
             'value': end['calibrated']['ece'], 'raw': end['raw']['ece'], 'goal': 'lower than raw',
             'met': end['calibrated']['ece'] < end['raw']['ece']}
     print_table(result)
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, 'w') as f:
-        json.dump(result, f, indent=1)
+    write_json(result, args.out)
     plot(result, args.plot)
-    print(f'wrote {args.out} and {args.plot}')
+    print(f'wrote {args.plot}')
     return 0
 
 
@@ -386,8 +383,8 @@ def print_table(result):
         print(' full  ' + ' '.join(f'{full[o]["p_desired"]:6.2f}/{full[o]["correct"]:<6.2f}'
                                    for o in objs))
     m = result['machine']
-    print(f'\nspeed (machine: {m["processor"]}, {m["cpu_count"]} CPUs, load average '
-          f'{m["load_average_at_start"][0]:.1f} at start)')
+    print(f'\nspeed (machine: {m["processor"]}, {m["cpus"]} CPUs, load average '
+          f'{m["load_average_1_5_15"][0]:.1f} at start)')
     for arch, sp in result['speed'].items():
         if arch == 'idle_process':
             print(f'  process with torch and the data loaded, idle: peak '

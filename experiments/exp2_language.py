@@ -23,9 +23,7 @@ writes out/bench/exp2_language.json and docs/img/exp2_language.png.
 """
 
 import argparse
-import json
 import os
-import platform
 import sys
 import threading
 import time
@@ -36,16 +34,11 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(TOP, 'bench'))
 
 from bench_language import CONDITIONS, normalise, PAPER, TRAINED, UNTRAINED  # noqa: E402
+from benchlib import machine, write_json  # noqa: E402
 
 RATE = 16000
 CHUNK = 1600
 ROOM_NOISE = 3.0        # std of the quiet background (int16); >= 8 the endpointer never closes
-
-
-def machine():
-    return {'processor': platform.processor() or platform.machine(), 'cpus': os.cpu_count(),
-            'platform': platform.platform(), 'python': platform.python_version(),
-            'load_average_1_5_15': [round(v, 2) for v in os.getloadavg()]}
 
 
 def expected_command(expected):
@@ -335,12 +328,10 @@ def main(argv=None):
           f"{s['trained_fail_parse_pct']}%; wrong actions {s['wrong_actions']} of "
           f"{s['utterances']}; command after the audio ended: median "
           f"{s['command_after_audio_end_median_s']} s; total {data['total_s']} s")
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, 'w', encoding='utf-8') as stream:
-        json.dump(data, stream, indent=1)
+    write_json(data, args.out)
     if args.plot:
         plot(data, args.plot)
-    print(f'wrote {args.out}' + (f' and {args.plot}' if args.plot else ''))
+        print(f'wrote {args.plot}')
     return 0
 
 

@@ -25,9 +25,7 @@ Prints a table, writes out/bench/exp3_adaptation.json and docs/img/exp3_adaptati
 
 import argparse
 import hashlib
-import json
 import os
-import platform
 import shutil
 import sys
 import threading
@@ -36,13 +34,10 @@ import time
 import numpy as np
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(TOP, 'bench'))
+
+from benchlib import machine, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
-
-
-def machine():
-    return {'processor': platform.processor() or platform.machine(), 'cpus': os.cpu_count(),
-            'platform': platform.platform(), 'python': platform.python_version(),
-            'load_average_1_5_15': [round(v, 2) for v in os.getloadavg()]}
 
 
 def digest(data):
@@ -429,12 +424,10 @@ def main(argv=None):
         print(f'exp3: {exc}', file=sys.stderr)
         return 1
     print_table(result)
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, 'w', encoding='utf-8') as stream:
-        json.dump(result, stream, indent=1)
+    write_json(result, args.out)
     if args.plot:
         plot(result, args.plot)
-    print(f'wrote {args.out}' + (f' and {args.plot}' if args.plot else ''))
+        print(f'wrote {args.plot}')
     return 0
 
 
