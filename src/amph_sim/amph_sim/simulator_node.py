@@ -14,6 +14,7 @@ import time
 from amph_common.node_main import run_node
 from amph_msgs.msg import HandCommand, HandStatus
 from amph_msgs.srv import PlaceObject
+import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
@@ -49,6 +50,24 @@ def validate_setpoints(names, positions, limits):
     return out
 
 
+def aimed_rotation(rot, towards, fraction):
+    """Return the camera rotation `rot` turned `fraction` of the way to look along `towards`.
+
+    rot's columns are the optical axis (x), image left (y) and image up (z); the turned
+    camera keeps its up as close to the old one as it can. fraction 0: rot unchanged.
+    """
+    rot = np.asarray(rot, dtype=float)
+    towards = np.asarray(towards, dtype=float)
+    norm = np.linalg.norm(towards)
+    if not (fraction > 0 and norm > 1e-9):
+        return rot
+    x = (1.0 - fraction) * rot[:, 0] + fraction * towards / norm
+    x /= np.linalg.norm(x)
+    z = rot[:, 2] - (rot[:, 2] @ x) * x
+    z /= np.linalg.norm(z)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
 class SimulatorNode(Node):
     """Thin ROS wrapper around amph_sim.world.World."""
 
@@ -66,6 +85,11 @@ class SimulatorNode(Node):
         fps = float(param('camera_fps', 30.0, 'palm camera frames per second (0: off)'))
         state_hz = float(param('state_rate_hz', 50.0,
                                'rate of /hand/motor_states and /joint_states'))
+        self.aim = float(param(
+            'camera_aim', 0.5, 'while the hand is open, render the palm camera turned this '
+            'fraction of the way towards the offered object, as the wearer points the palm '
+            'at it before closing (0: fixed to the palm; the gelatin box, offered at the '
+            'thumb, is then out of view)'))
         initial = str(param('object', '', 'object placed at start-up (YCB name, empty: none)'))
         self.speed = float(param('real_time_factor', 1.0,
                                  'simulated seconds per wall-clock second'))
@@ -79,6 +103,8 @@ class SimulatorNode(Node):
                               'step; the dice pinch needs it)'))
         if not (self.rate > 0 and self.width > 0 and self.height > 0 and self.speed > 0):
             raise ValueError('physics_rate_hz, camera size and real_time_factor must be > 0')
+        if not (0.0 <= self.aim <= 1.0):
+            raise ValueError('camera_aim must be within [0, 1]')
         if not (iterations > 0 and math.isfinite(residual) and residual >= 0):
             raise ValueError('solver_iterations must be > 0 and solver_residual >= 0')
         from amph_sim.world import World   # pybullet starts here, after the parameters
@@ -226,7 +252,12 @@ class SimulatorNode(Node):
     def _publish_image(self):
         if self.pub_image.get_subscription_count() == 0:
             return                      # nobody is looking: do not render
-        image = self.world.render(self.width, self.height)
+        eye, rot = self.world.camera_pose()
+        target = self.world.object_position()
+        if target is not None and max(abs(v) for v in self.world.model.setpoints.values()) \
+                < 0.05:
+            rot = aimed_rotation(rot, np.array(target) - eye, self.aim)
+        image = self.world.render(self.width, self.height, eye=eye, rot=rot)
         msg = Image(height=self.height, width=self.width, encoding='rgb8', is_bigendian=0,
                     step=self.width * 3, data=image.tobytes())
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -19,7 +19,7 @@ from std_srvs.srv import Trigger
 
 from amph_control.postures import MOTOR_NAMES
 
-from amph_sim.simulator_node import SimulatorNode, validate_setpoints
+from amph_sim.simulator_node import aimed_rotation, SimulatorNode, validate_setpoints
 
 
 class Probe(Node):
@@ -108,6 +108,20 @@ def test_validate_setpoints():
                           (['wrist'], [1.0]), (['index_flex'], [1.0, 2.0])):
         with pytest.raises(ValueError):
             validate_setpoints(names, values, limits)
+
+
+def test_aimed_rotation_turns_the_camera_towards_the_object():
+    import numpy as np
+    rot = np.eye(3)
+    towards = np.array([1.0, 0.0, 1.0])
+    assert np.allclose(aimed_rotation(rot, towards, 0.0), rot)
+    full = aimed_rotation(rot, towards, 1.0)
+    assert np.allclose(full[:, 0], towards / np.linalg.norm(towards))
+    half = aimed_rotation(rot, towards, 0.5)
+    for r in (full, half):
+        assert np.allclose(r.T @ r, np.eye(3)) and np.linalg.det(r) > 0.99
+    angle = math.degrees(math.acos(half[:, 0] @ rot[:, 0]))
+    assert 15 < angle < 30                      # part of the way to the 45 deg target
 
 
 def test_publishes_states_camera_and_object(ros):
