@@ -2,9 +2,10 @@
 
 Runs amph_sim's demo tool as `make demo` does (its own process, all the system's nodes as
 processes) and checks that its report tells a real story: the objects were placed and
-grasped by the simulated hand with the classifier's grasp, the spoken correction was heard
-and understood as the wanted grasp and executed, the trainer published a new model, the
-classifier swapped to it and the next close used it.
+grasped by the simulated hand with the classifier's grasp, a correction was spoken only
+when the executed grasp was not the wanted one, was heard and understood as the wanted
+grasp and executed, the trainer published a new model, the classifier swapped to it, the
+next close used it, and the report says truthfully whether it now picks the wanted grasp.
 """
 
 import json
@@ -45,12 +46,26 @@ def test_reduced_demo_session_reports_a_real_session(tmp_path):
         assert any(t == 'EMG: spread -> hand open' for t in mine), mine
 
     a = report['adaptation']
+    # The wearer corrects a grasp that was wrong, or (all right) teaches a preference that
+    # differs from the paper's grasp: a correction that corrects nothing is never spoken.
+    wrong = [r['object'] for r in rows[:len(OBJECTS)] if r['executed'] != r['desired']]
+    assert a['object'] in wrong or (not wrong and a['wanted'] != rows[OBJECTS.index(
+        a['object'])]['desired']), (a, rows)
+    spoken = [t for s, t in events if s == 'speech' and t.startswith('spoken')]
+    assert len(spoken) == len(a['corrections']) >= 1, (spoken, a)
+    assert all(c['executed'] != a['wanted'] for c in a['corrections']), a
+    assert sum(t.endswith('nothing to correct') for s, t in events
+               if s == a['object']) == 1 - len(a['corrections']), events
     assert a['wanted'] in a['correction'].split(), a            # what the recogniser heard
     assert any(s == 'nlu' and f'grasp={a["wanted"]}' in t for s, t in events)
     assert any(a['object'] in s and f'{a["wanted"]} grasp executed' in t for s, t in events)
-    assert a['before']['model'] != a['after']['model'] and a['uses_new_model']
+    assert a['retrained'] and a['before']['model'] != a['after']['model']
+    assert a['uses_new_model']
     assert any(s == 'classifier' and a['after']['model'] in t for s, t in events)
     adapted = rows[-1]
     assert adapted['object'] == f'{a["object"]} (adapted)'
     assert adapted['model'] == a['after']['model']
+    assert adapted['predicted'] == a['after']['grasp'] == a['unseen_predictions'][-1]
+    assert a['learned'] == (a['after']['grasp'] == a['wanted'])
+    assert a['unseen_wanted'] == a['unseen_predictions'].count(a['wanted'])
     assert (out / 'report.md').exists()

@@ -13,11 +13,15 @@
    default and a fist or spread segment when the script says so.
 3. For each object: place it; EMG fist closes; the classifier's grasp is executed; the
    simulator judges whether the object is held (stand removed); EMG spread opens.
-4. On the banana (or, when the first model already grasps it as the wearer wants, on the
-   first object it got wrong): a spoken correction synthesised by espeak-ng ("hand, no,
-   perform a tripod grasp") is heard by the speech node, understood by the NLU node,
-   executed, and labels the pre-grasp image; the trainer adapts; the classifier hot-swaps
-   the model; the next close on that object uses the new model.
+4. Corrections: the object the first model grasped wrongly (the banana first), or, when
+   it got all of them right, the wearer's own preference (--prefer, default: the banana
+   held in a pinch rather than the classifier's grasp), is met again on --corrections new
+   poses. Each time the hand closes with the classifier's grasp; only when that is not the
+   wanted one does the wearer speak a correction synthesised by espeak-ng ("hand, no,
+   perform a pinch grasp"), which the speech node hears, the NLU node understands, the
+   controller executes and the collector uses to label the pre-grasp image. The trainer
+   adapts on the corrections; the classifier hot-swaps the model; the object on unseen
+   poses shows whether the new model now picks the wanted grasp (reported either way).
 5. Prints the timeline and a summary table; writes report.json, report.md and PNG
    snapshots of the palm camera to --out.
 """
@@ -45,6 +49,11 @@ NEW_OBJECT = '011_banana'
 NODES = ('simulator', 'classifier_node', 'example_collector', 'dataset_recorder',
          'trainer_node', 'gesture', 'speech', 'nlu', 'hand_controller')
 CORRECTION = 'no, perform a {grasp} grasp'
+#: The wearer's preference taught when the first model already grasps everything as the
+#: paper does: the banana by its end in a pinch (held in 3 of 4 grasp trials) instead of
+#: the tripod the classifier picks for it.
+PREFERENCE = '011_banana:pinch'
+UNSEEN_POSES = 3     # poses of the corrected object that no correction labelled
 SETTLE_S = 1.0   # let the fingers settle on the object before the hold is judged
 SETTLE_VIEW_S = 0.8   # let a placed object come to rest in the camera's view
 
@@ -259,8 +268,12 @@ class Driver:
             self.statuses.append((time.monotonic(), msg.state, msg.active_grasp, msg.message))
 
     def _on_prediction(self, msg):
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self.lock:
-            self.prediction = (time.monotonic(), msg)
+            self.prediction = (time.monotonic(), msg, stamp)
+
+    def ros_now(self):
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     def _on_image(self, msg):
         with self.lock:
@@ -345,14 +358,23 @@ class Driver:
         self.rclpy.try_shutdown()
 
 
-def close_and_judge(drv, timeline, name, label):
-    """EMG fist -> wait for the hold -> ask the simulator whether the object is held."""
-    t_place = time.monotonic()
-    # Let the object settle in view; the controller uses the newest prediction at the fist.
-    drv.wait_for(lambda: drv.prediction and drv.prediction[0] > t_place + SETTLE_VIEW_S,
+def fresh_prediction(drv, name, version=None):
+    """Return the first prediction of a camera frame taken SETTLE_VIEW_S after now.
+
+    Frames are told by their stamp (the simulator's render time), not by when the
+    prediction arrived, so a frame still queued from before the placement never counts.
+    """
+    after = drv.ros_now() + SETTLE_VIEW_S
+    drv.wait_for(lambda: drv.prediction and drv.prediction[2] >= after
+                 and (version is None or drv.prediction[1].model_version == version),
                  10.0, f'a grasp prediction of {name}')
     with drv.lock:
-        pred = drv.prediction[1]
+        return drv.prediction[1]
+
+
+def close_and_judge(drv, timeline, name, label):
+    """EMG fist -> wait for the hold -> ask the simulator whether the object is held."""
+    pred = fresh_prediction(drv, name)
     p = max(pred.posteriors) if len(pred.posteriors) else 0.0
     timeline.log(name, f'classifier ({pred.model_version}): {pred.grasp} p={p:.2f}')
     t_fist = time.monotonic()
@@ -373,7 +395,8 @@ def open_hand(drv, timeline, name):
     timeline.log(name, 'EMG: spread -> hand open')
 
 
-def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS):
+def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS,
+            preference=('011_banana', 'pinch')):
     """Run the scripted session; return the summary rows and the adaptation outcome."""
     rows = []
     drv.wait_for(lambda: drv.model_version, 60.0, 'the first grasp model on /grasp/model')
@@ -393,21 +416,31 @@ def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS):
         open_hand(drv, timeline, name)
 
     # Correct by voice the first object whose grasp was not the wearer's (the new object,
-    # the banana, when it was wrong), adapt, and close on it once more.
+    # the banana, first); when every grasp was right, the wearer teaches a preference.
     wrong = [r['object'] for r in rows if r['executed'] != r['desired']]
-    name = NEW_OBJECT if NEW_OBJECT in wrong or not wrong else wrong[0]
-    want = PAPER_GRASPS[name]
-    sentence = CORRECTION.format(grasp=want)
-    first = None
+    pref_name, pref_grasp = preference
+    if wrong:
+        name = NEW_OBJECT if NEW_OBJECT in wrong else wrong[0]
+        want, why = PAPER_GRASPS[name], f'its grasp was wrong; the wearer wants ' \
+            f'{PAPER_GRASPS[name]}'
+    else:
+        name, want = pref_name, pref_grasp
+        why = f'every grasp was right; the wearer prefers {want} for it'
+    timeline.log(name, f'corrections on {corrections} new poses ({why})')
     before = drv.model_version
+    first, spoken, result = None, [], None
     for k in range(corrections):
-        # The wearer meets the object again (another pose) and corrects the grasp each time.
+        # The wearer meets the object again (another pose) and corrects the grasp if needed.
         drv.place(name, seed + 200 + k)
-        timeline.log(name, f'placed again, correction {k + 1} of {corrections} '
-                     f'(wearer wants {want})')
+        timeline.log(name, f'placed again ({k + 1} of {corrections}; wearer wants {want})')
         pred, status = close_and_judge(drv, timeline, name, want)
         first = first or pred
+        if status.active_grasp == want:
+            timeline.log(name, f'{want} is the wanted grasp: nothing to correct')
+            open_hand(drv, timeline, name)
+            continue
         n_results = len(drv.results)
+        sentence = CORRECTION.format(grasp=want)
         secs = drv.say('hand ' + sentence)
         timeline.log('speech', f'spoken (espeak-ng, {secs:.1f} s): "hand, {sentence}"')
         result = drv.wait_for(lambda: len(drv.results) > n_results and drv.results[-1],
@@ -419,11 +452,20 @@ def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS):
                             f'{result.failure_reason or result.action}')
         drv.wait_for(lambda: drv.status and drv.status.active_grasp == want, 10.0,
                      f'the {want} grasp to execute')
-        timeline.log(name, f'hand: {want} grasp executed (override); the pre-grasp image '
-                     'labelled')
+        timeline.log(name, f'hand: {status.active_grasp} -> {want} grasp executed (override); '
+                     'the pre-grasp image labelled')
+        spoken.append({'pose_seed': seed + 200 + k, 'executed': status.active_grasp,
+                       'heard': result.text})
         open_hand(drv, timeline, name)
-    pred = first
-    time.sleep(0.5)  # let the example reach the trainer's store
+    adaptation = {'object': name, 'wanted': want, 'reason': why,
+                  'before': {'model': first.model_version, 'grasp': first.grasp},
+                  'corrections': spoken, 'correction': result.text if result else '',
+                  'retrained': False, 'uses_new_model': False}
+    if not spoken:
+        timeline.log(name, 'no correction was needed: the model is not retrained')
+        adaptation['after'] = dict(adaptation['before'])
+        return rows, adaptation
+    time.sleep(0.5)  # let the examples reach the trainer's store
     res = drv.call(drv.retrain_client, drv.Retrain.Request(mode=1, newest=0), 120.0,
                    'retraining')
     timeline.log('trainer', f'adapt: {res.message} ({res.duration_s:.2f} s)')
@@ -431,14 +473,21 @@ def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS):
         raise DemoError(f'retraining failed: {res.message}')
     drv.wait_for(lambda: drv.model_version != before and drv.model_version, 20.0,
                  'the new model')
-    t_model = time.monotonic()
-    timeline.log('classifier', f'hot-swapped to {drv.model_version}')
-    drv.place(name, seed + 300)          # a pose none of the corrections labelled
-    timeline.log(name, 'placed in a new pose')
-    drv.wait_for(lambda: drv.prediction and drv.prediction[0] > t_model
-                 and drv.prediction[1].model_version == drv.model_version, 10.0,
-                 'a prediction of the new model')
+    new = drv.model_version
+    timeline.log('classifier', f'hot-swapped to {new}')
+    # Poses none of the corrections labelled: what does the new model pick now?
+    unseen = []
+    for k in range(1, UNSEEN_POSES):
+        drv.place(name, seed + 300 + k)
+        pred = fresh_prediction(drv, name, new)
+        unseen.append(pred.grasp)
+        timeline.log(name, f'unseen pose {k}: classifier ({pred.model_version}): '
+                     f'{pred.grasp} p={max(pred.posteriors):.2f}')
+    drv.place(name, seed + 300)
+    timeline.log(name, f'placed in an unseen pose {UNSEEN_POSES}: closing on it')
+    fresh_prediction(drv, name, new)
     pred2, status2 = close_and_judge(drv, timeline, name, want)
+    unseen.append(pred2.grasp)
     time.sleep(SETTLE_S)
     held2, why2 = drv.check_hold()
     timeline.log(name, f'{"HELD" if held2 else "DROPPED"} ({why2})')
@@ -447,12 +496,26 @@ def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS):
                  'executed': status2.active_grasp, 'held': held2,
                  'model': pred2.model_version, 'snapshot': snap})
     open_hand(drv, timeline, name)
-    adaptation = {'object': name, 'wanted': want,
-                  'before': {'model': pred.model_version, 'grasp': pred.grasp},
-                  'after': {'model': pred2.model_version, 'grasp': pred2.grasp},
-                  'correction': result.text, 'uses_new_model': pred2.model_version != before,
-                  'retrain_s': res.duration_s}
+    adaptation.update({
+        'after': {'model': pred2.model_version, 'grasp': pred2.grasp},
+        'unseen_predictions': unseen, 'unseen_wanted': sum(g == want for g in unseen),
+        'learned': pred2.grasp == want, 'retrained': True,
+        'uses_new_model': pred2.model_version != before, 'retrain_s': res.duration_s})
     return rows, adaptation
+
+
+def verdict_line(a):
+    """Return the one-line, honest outcome of the corrections."""
+    head = (f'adaptation: {a["object"]}, wearer wants {a["wanted"]} ({a["reason"]}); '
+            f'{len(a["corrections"])} spoken correction(s)')
+    if not a['retrained']:
+        return head + '; no retraining needed'
+    outcome = ('now picks the wanted grasp' if a['learned'] else
+               f'still does not pick {a["wanted"]}')
+    return (head + f'; {a["before"]["grasp"]} ({a["before"]["model"]}) -> '
+            f'{a["after"]["grasp"]} ({a["after"]["model"]}): the adapted model {outcome} '
+            f'on an unseen pose ({a["unseen_wanted"]} of {len(a["unseen_predictions"])} '
+            f'unseen poses predicted {a["wanted"]})')
 
 
 def summary_table(rows):
@@ -478,8 +541,16 @@ def main(argv=None):
                         '$AMPH_DATA/libemg/myo_dataset)')
     parser.add_argument('--objects', default=','.join(OBJECTS),
                         help='objects to place in turn, comma-separated (default: all seven)')
+    parser.add_argument('--prefer', default=PREFERENCE, help='OBJECT:GRASP the wearer '
+                        'teaches when the first model grasps every object as the paper does')
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     args = parser.parse_args(argv)
+    from amph_common import GRASPS
+    preference = tuple(args.prefer.strip().split(':', 1)) if ':' in args.prefer else ()
+    if len(preference) != 2 or preference[0] not in PAPER_GRASPS \
+            or preference[1] not in GRASPS or preference[1] == PAPER_GRASPS[preference[0]]:
+        parser.error(f'--prefer: expected OBJECT:GRASP with a grasp other than the paper\'s, '
+                     f'got {args.prefer!r}')
     if args.corrections < 1 or args.per_object < 5:
         parser.error('--corrections must be >= 1 and --per-object >= 5')
     objects = tuple(o.strip() for o in args.objects.split(',') if o.strip())
@@ -519,7 +590,7 @@ def main(argv=None):
                      + ', '.join(e.name for e in entries))
         drv = Driver(args.emg_data or default_data_dir())
         rows, adaptation = session(drv, timeline, out_dir, args.seed, args.corrections,
-                                   objects)
+                                   objects, preference)
         report = {'ok': True, 'rows': rows, 'adaptation': adaptation,
                   'timeline': timeline.rows, 'seconds': round(time.monotonic() - t0, 1)}
     except (DemoError, PlanError, OSError) as exc:
@@ -536,10 +607,7 @@ def main(argv=None):
         json.dump(report, stream, indent=2)
     if report['ok']:
         table = summary_table(report['rows'])
-        a = report['adaptation']
-        verdict = (f'adaptation: {a["object"]} {a["before"]["grasp"]} ({a["before"]["model"]}) '
-                   f'-> {a["after"]["grasp"]} ({a["after"]["model"]}) after "{a["correction"]}"'
-                   f' (wanted {a["wanted"]})')
+        verdict = verdict_line(report['adaptation'])
         with open(os.path.join(out_dir, 'report.md'), 'w') as stream:
             stream.write(f'# AMPH demo report\n\n```\n{table}\n```\n\n{verdict}\n\n'
                          f'Session time: {report["seconds"]} s\n')
