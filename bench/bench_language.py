@@ -100,7 +100,32 @@ PAPER = {'trained_success_mean': 80.0,
          'nlu_runtime_s': 0.011}
 
 
-def run_utterance(rec, nlu, sentence, expected, cond, seed):
+class SegmentRecognizer(SpeechRecognizer):
+    """The recogniser, remembering the word segments of its last decode (for --agree)."""
+
+    def _decode(self, audio, decoder=None):
+        d = decoder or self.decoder
+        d.start_utt()
+        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        self.last_seg = [(g.word, g.start_frame, g.end_frame) for g in (d.seg() or [])]
+        return hyp.hypstr if hyp else ''
+
+
+def second_opinion(rec, second, nlu, audio, got):
+    """Decode the audio after the keyword with `second`; return (its command, seconds)."""
+    if second is None or got is None or got[0] is None:
+        return None
+    t0 = time.perf_counter()
+    end = next((e + 1 for w, _, e in rec.last_seg if w == rec.keyword), 0)
+    heard = second.recognize(audio[max(0, end * 160 - 800):])
+    r = nlu.understand(heard.text) if heard.accepted else None
+    got2 = (r.action, r.grasp) if r is not None and r.action is not None else None
+    return {'understood': got2, 'heard': heard.heard, 'decode_s': time.perf_counter() - t0}
+
+
+def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     voice, speed, noise = cond
     audio = synthesise('hand, ' + sentence, voice, speed)
     if noise:
@@ -126,6 +151,7 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed):
     outcome['understood'] = list(got)
     outcome['kind'] = ('success' if got == expected else 'wrong action' if r.action is not None
                        else 'misheard, not understood')
+    outcome['second'] = second_opinion(rec, second, nlu, audio, got)
     return outcome
 
 
@@ -158,10 +184,10 @@ def diagnosis(rows):
             {k: 100.0 * ok / n for k, (ok, n) in per_cond.items()}}
 
 
-def table(rec, nlu, sentences, conditions, label):
+def table(rec, nlu, sentences, conditions, label, second=None):
     rows = []
     for k, (sentence, expected) in enumerate(sentences):
-        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i)
+        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i, second)
                 for i, c in enumerate(conditions)]
         n = len(outs)
         text = nlu.understand(sentence)
@@ -180,6 +206,29 @@ def table(rec, nlu, sentences, conditions, label):
         print(f"{sentence:40s} {r['success']:6.0f} {r['fail_speech']:6.0f} "
               f"{r['fail_parse']:6.0f} {r['wrong_actions']:6d}   {paper}", flush=True)
     return rows
+
+
+def agreement_summary(rows, oog):
+    """Figures when a command is acted on only if the second decoder understood the same."""
+    def agreed(o):
+        sec = o.get('second')
+        return sec is not None and sec['understood'] is not None and \
+            list(sec['understood']) == list(o.get('understood') or o.get('action') or [])
+
+    out = {}
+    for which in ('trained', 'untrained'):
+        outs = [o for r in rows if r['set'] == which for o in r['utterances']]
+        out[f'{which}_success_pct'] = 100.0 * sum(
+            o['kind'] == 'success' and agreed(o) for o in outs) / len(outs)
+    outs = [o for r in rows for o in r['utterances']]
+    out['wrong_actions_in_grammar'] = sum(o['wrong_action'] and agreed(o) for o in outs)
+    out['wrong_actions_before'] = sum(o['wrong_action'] for o in outs)
+    out['right_rejected'] = sum(o['kind'] == 'success' and not agreed(o) for o in outs)
+    out['oog_speech_actions'] = sum(1 for o in oog if o['action'] and agreed(o))
+    audio = sum(o['audio_s'] for o in outs)
+    decode = sum(o['decode_s'] + (o.get('second') or {}).get('decode_s', 0.0) for o in outs)
+    out['speech_x_real_time'] = audio / decode
+    return out
 
 
 def plot(data, path):
@@ -220,6 +269,11 @@ def main(argv=None):
                     help='let out-of-grammar filler words compete with the commands')
     ap.add_argument('--set', choices=('held-out', 'tuning'), default='held-out',
                     help='voices/speeds: held out (default) or those settings were tuned on')
+    ap.add_argument('--agree', default=None, metavar='JSON',
+                    help='also measure acting only when a second decoder with these options '
+                         '(e.g. \'{"lw": 6.5, "wip": 0.65}\'; "dither" too) understands the '
+                         'same command in the audio after the keyword; printed beside the '
+                         'current recogniser (same utterances)')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -233,14 +287,17 @@ def main(argv=None):
     assert not corpus & {s for s, _ in UNTRAINED}, 'an untrained sentence is in the corpus'
     nlu = Understander()
     t0 = time.perf_counter()
-    rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
+    rec = SegmentRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
+    second = None
+    if args.agree:
+        second = SpeechRecognizer(keyword='', **json.loads(args.agree))
     load_s = time.perf_counter() - t0
     print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; '
           f'recogniser loaded in {load_s:.2f} s')
     print(f"\n{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}   paper")
-    rows = table(rec, nlu, TRAINED, conditions, 'trained')
+    rows = table(rec, nlu, TRAINED, conditions, 'trained', second)
     print('-' * 80)
-    rows += table(rec, nlu, UNTRAINED, conditions, 'untrained')
+    rows += table(rec, nlu, UNTRAINED, conditions, 'untrained', second)
 
     print('-' * 80)
     diag = diagnosis(rows)
@@ -259,10 +316,11 @@ def main(argv=None):
                                   kind=noise[0])
             heard = rec.recognize(audio)
             r = nlu.understand(heard.text) if heard.accepted else None
+            action = (r.action, r.grasp) if r and r.action else None
             oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
                         'heard': heard.heard,
-                        'accepted': heard.accepted,
-                        'action': (r.action, r.grasp) if r and r.action else None})
+                        'accepted': heard.accepted, 'action': action,
+                        'second': second_opinion(rec, second, nlu, audio, action)})
     oog_actions = [o for o in oog if o['action']]
     oog_text = [nlu.understand(t) for t in OOG_TEXT]
     oog_text_actions = [r.text[:40] for r in oog_text if r.action is not None]
@@ -313,11 +371,22 @@ def main(argv=None):
           f"goal <= 1 ms)")
     print(f"speech decoding {summary['speech_x_real_time']:.1f}x faster than real time "
           f"({decode_s:.1f} s for {audio_s:.1f} s of audio; goal >= 10x)")
+    agree = None
+    if second is not None:
+        agree = agreement_summary(rows, oog)
+        agree['options'] = json.loads(args.agree)
+        print(f"acting only on agreement with a second decoder {args.agree}: trained "
+              f"{agree['trained_success_pct']:.1f}%, untrained "
+              f"{agree['untrained_success_pct']:.1f}% success, wrong actions "
+              f"{agree['wrong_actions_in_grammar']} (before "
+              f"{agree['wrong_actions_before']}), right ones rejected {agree['right_rejected']}, "
+              f"out-of-grammar speech acted {agree['oog_speech_actions']}, "
+              f"{agree['speech_x_real_time']:.1f}x real time")
     out = {'machine': {'processor': platform.processor() or platform.machine(),
                        'cpus': os.cpu_count(), 'python': platform.python_version(),
                        'load_average': os.getloadavg()},
            'paper': PAPER, 'set': args.set, 'conditions': conditions, 'summary': summary,
-           'diagnosis': diag,
+           'diagnosis': diag, 'agreement': agree,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
