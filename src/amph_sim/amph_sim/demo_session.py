@@ -54,8 +54,7 @@ CORRECTION = 'no, perform a {grasp} grasp'
 #: the tripod the classifier picks for it.
 PREFERENCE = '011_banana:pinch'
 UNSEEN_POSES = 3     # poses of the corrected object that no correction labelled
-SETTLE_S = 1.0   # let the fingers settle on the object before the hold is judged
-SETTLE_VIEW_S = 0.8   # let a placed object come to rest in the camera's view
+SETTLE_VIEW_S = 0.5   # a placed object rests 0.1 s already (trial.offer); then in view
 
 
 class DemoError(RuntimeError):
@@ -377,27 +376,52 @@ def close_and_judge(drv, timeline, name, label):
     pred = fresh_prediction(drv, name)
     p = max(pred.posteriors) if len(pred.posteriors) else 0.0
     timeline.log(name, f'classifier ({pred.model_version}): {pred.grasp} p={p:.2f}')
-    t_fist = time.monotonic()
-    drv.emg.play('fist', 1.0)
     timeline.log(name, 'EMG: fist (replayed Myo recording)')
-    status = drv.wait_for(lambda: drv.status if drv.status and drv.status.state == 'holding'
-                          and drv.statuses[-1][0] > t_fist else None, 10.0,
-                          f'the hand to hold {name}')
+    status = play_gesture(drv, timeline, name, 'fist', ('grasping', 'holding'),
+                          lambda t: lambda: drv.status if drv.status
+                          and drv.status.state == 'holding' and drv.statuses[-1][0] > t
+                          else None, f'the hand to hold {name}')
     timeline.log(name, f'hand: holding, {status.active_grasp} ("{status.message}")')
     return pred, status
 
 
+def play_gesture(drv, timeline, name, gesture, reacted, done, what, tries=3):
+    """Replay `gesture` until the hand reacts (a state in `reacted`), then wait for done(t).
+
+    On a busy machine the EMG stream can lose packets and the gesture node miss a
+    gesture; the wearer then makes it again (logged), as a wearer would.
+    """
+    def seen_since(t):
+        for stamp, state, *_ in reversed(drv.statuses):
+            if stamp <= t:
+                return False
+            if state in reacted:
+                return True
+        return False
+    for attempt in range(tries):
+        t = time.monotonic()
+        drv.emg.play(gesture, 1.0)
+        if attempt:
+            timeline.log(name, f'EMG: {gesture} again (the hand did not react)')
+        try:
+            drv.wait_for(lambda: seen_since(t), 4.0, f'the hand to react to {gesture}')
+        except DemoError:
+            continue
+        return drv.wait_for(done(t), 10.0, what)
+    raise DemoError(f'{what}: the hand did not react to {tries} {gesture} gestures')
+
+
 def open_hand(drv, timeline, name):
-    t_spread = time.monotonic()
-    drv.emg.play('spread', 1.0)
-    drv.wait_for(lambda: drv.status and drv.status.state == 'open'
-                 and drv.statuses[-1][0] > t_spread, 10.0, 'the hand to open')
+    play_gesture(drv, timeline, name, 'spread', ('opening', 'open'),
+                 lambda t: lambda: drv.status and drv.status.state == 'open'
+                 and drv.statuses[-1][0] > t, 'the hand to open')
     timeline.log(name, 'EMG: spread -> hand open')
 
 
 def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS,
             preference=('011_banana', 'pinch')):
     """Run the scripted session; return the summary rows and the adaptation outcome."""
+    from amph_sim.trial import SETTLE_S    # judged as long after 'holding' as in a trial
     rows = []
     drv.wait_for(lambda: drv.model_version, 60.0, 'the first grasp model on /grasp/model')
     timeline.log('trainer', f'model {drv.model_version} published; classifier loads it')

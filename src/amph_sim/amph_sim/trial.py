@@ -23,6 +23,7 @@ SHAKE_M = 0.02
 SHAKE_HZ = 2.5
 HELD_TOLERANCE_M = 0.03
 CONTROL_HZ = 50.0          # the hand_controller node's default rate_hz
+SETTLE_S = 0.8             # a grasp is judged no sooner than this after the hand holds
 
 
 def _palm_relative(world):
@@ -56,7 +57,7 @@ def ramp_to(world, targets, speed, settle_s=0.8, timeout_s=3.0, on_step=None):
             break
 
 
-def execute_grasp(world, grasp, table=None, settle_s=0.8, timeout_s=6.0):
+def execute_grasp(world, grasp, table=None, settle_s=SETTLE_S, timeout_s=6.0):
     """Execute `grasp` with amph_control's HandController, as the live system does.
 
     The controller runs at CONTROL_HZ on the simulated time, reading the simulated encoders;
