@@ -11,6 +11,7 @@ text, which must never act); times NLU (parse + grounding) and speech decoding.
     python bench/bench_language.py            # ~3-5 min on 2 cores; writes out/bench/language.json
     python bench/bench_language.py --quick    # 3 utterances per sentence
     python bench/bench_language.py --set tuning   # the voices decoder settings were tuned on
+    python bench/bench_language.py --agree '{"lw": 6.5, "wip": 0.65}'  # + act only on agreement
 
 Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
 CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
