@@ -20,7 +20,6 @@ CONDITIONS, the default, are held out (the same ten as the earlier sessions' fig
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -32,6 +31,7 @@ from amph_language.nlu import Understander
 from amph_language.parser import normalise
 from amph_language.speech import add_noise, SpeechRecognizer
 from amph_language.synth import synthesise
+from benchlib import machine, write_json
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -232,18 +232,24 @@ def agreement_summary(rows, oog):
     return out
 
 
-def plot(data, path):
-    """Bar chart of % success / fail-speech per sentence (the paper's Table 1 as a figure)."""
+def plot_table1(data, path, xlabel, title, success_label='success'):
+    """Draw the paper's Table 1 as bars: % success / fail-speech / fail-parse per sentence.
+
+    `data` holds 'sentences' (rows with sentence, set, success, fail_speech, fail_parse) and
+    'paper' (trained_success_mean); the bench and experiments/exp2_language.py both use it.
+    """
+    rows = data['sentences']
+    if not rows:
+        return
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    rows = data['sentences']
-    fig, ax = plt.subplots(figsize=(12, 6))
+    fig, ax = plt.subplots(figsize=(12, max(6.0, 0.22 * len(rows) + 1.5)))
     y = np.arange(len(rows))
     succ = [r['success'] for r in rows]
     speech = [r['fail_speech'] for r in rows]
     parse = [r['fail_parse'] for r in rows]
-    ax.barh(y, succ, color='tab:green', label='success')
+    ax.barh(y, succ, color='tab:green', label=success_label)
     ax.barh(y, speech, left=succ, color='tab:orange', label='fail: speech')
     ax.barh(y, parse, left=np.add(succ, speech), color='tab:red', label='fail: parse')
     ax.set_yticks(y, [('* ' if r['set'] == 'trained' else '') + r['sentence'] for r in rows],
@@ -251,16 +257,23 @@ def plot(data, path):
     ax.invert_yaxis()
     ax.axvline(data['paper']['trained_success_mean'], color='k', ls='--', lw=1,
                label='paper: 80% mean success (trained)')
-    s = data['summary']
-    ax.set_xlabel('% of 10 synthesised utterances (espeak-ng voices/speeds, +/- noise)')
-    ax.set_title(f"Speech + NLU per sentence (* = trained in the paper): trained "
-                 f"{s['trained_success_pct']:.0f}%, untrained {s['untrained_success_pct']:.0f}%"
-                 f" success", fontsize=10)
-    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.set_xlabel(xlabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=7)
     fig.tight_layout()
     os.makedirs(os.path.dirname(path), exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def plot(data, path):
+    """The bench's Table 1 figure (docs/img/language_table1.png)."""
+    s = data['summary']
+    plot_table1(data, path,
+                '% of 10 synthesised utterances (espeak-ng voices/speeds, +/- noise)',
+                f"Speech + NLU per sentence (* = trained in the paper): trained "
+                f"{s['trained_success_pct']:.0f}%, untrained {s['untrained_success_pct']:.0f}%"
+                f" success")
 
 
 def main(argv=None):
@@ -293,7 +306,8 @@ def main(argv=None):
     if args.agree:
         second = SpeechRecognizer(keyword='', **json.loads(args.agree))
     load_s = time.perf_counter() - t0
-    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; '
+    host = machine()
+    print(f"machine: {host['processor']}, {host['cpus']} CPUs; "
           f'recogniser loaded in {load_s:.2f} s')
     print(f"\n{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}   paper")
     rows = table(rec, nlu, TRAINED, conditions, 'trained', second)
@@ -383,17 +397,12 @@ def main(argv=None):
               f"{agree['wrong_actions_before']}), right ones rejected {agree['right_rejected']}, "
               f"out-of-grammar speech acted {agree['oog_speech_actions']}, "
               f"{agree['speech_x_real_time']:.1f}x real time")
-    out = {'machine': {'processor': platform.processor() or platform.machine(),
-                       'cpus': os.cpu_count(), 'python': platform.python_version(),
-                       'load_average': os.getloadavg()},
+    out = {'machine': machine(),
            'paper': PAPER, 'set': args.set, 'conditions': conditions, 'summary': summary,
            'diagnosis': diag, 'agreement': agree,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, 'w', encoding='utf-8') as f:
-        json.dump(out, f, indent=1)
-    print(f'wrote {args.out}')
+    write_json(out, args.out)
     if not args.quick and args.set == 'held-out':
         png = os.path.join(TOP, 'docs', 'img', 'language_table1.png')
         plot(out, png)

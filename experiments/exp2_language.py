@@ -1,6 +1,7 @@
 """The paper's experiment 2 (Table 1) through the running system: speech in, commands out.
 
-    python experiments/exp2_language.py [--conditions 0,2] [--order voice] [--sets trained,untrained]
+    python experiments/exp2_language.py [--conditions 0,2] [--order voice]
+        [--sets trained,untrained]
 
 The real nodes run as processes (amph_control.bringup.Supervisor): speech_node (source
 topic), nlu_node and hand_controller. This script synthesises each sentence of
@@ -33,7 +34,8 @@ import numpy as np
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(TOP, 'bench'))
 
-from bench_language import CONDITIONS, normalise, PAPER, TRAINED, UNTRAINED  # noqa: E402
+from bench_language import (CONDITIONS, normalise, PAPER, plot_table1,  # noqa: E402
+                            TRAINED, UNTRAINED)
 from benchlib import machine, write_json  # noqa: E402
 
 RATE = 16000
@@ -255,38 +257,16 @@ def run(args):
 
 
 def plot(data, path):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    rows = data['sentences']
-    fig, ax = plt.subplots(figsize=(11, 0.22 * len(rows) + 1.5))
-    y = np.arange(len(rows))
-    succ = [r['success'] for r in rows]
-    speech = [r['fail_speech'] for r in rows]
-    parse = [r['fail_parse'] for r in rows]
-    ax.barh(y, succ, color='tab:green', label='success (right /hand/command)')
-    ax.barh(y, speech, left=succ, color='tab:orange', label='fail: speech')
-    ax.barh(y, parse, left=np.add(succ, speech), color='tab:red', label='fail: parse')
-    ax.set_yticks(y, [('* ' if r['set'] == 'trained' else '') + r['sentence'] for r in rows],
-                  fontsize=7)
-    ax.invert_yaxis()
-    ax.axvline(data['paper']['trained_success_mean'], color='k', ls='--', lw=1,
-               label='paper: 80% mean success (trained)')
+    """Table 1 through the running nodes (docs/img/exp2_language.png)."""
     s = data['summary']
-    n = len(data['conditions'])
-    if not rows:
-        return
-    ax.set_xlabel(f'% of {n} utterances per sentence through speech_node -> nlu_node -> '
-                  f'/hand/command')
-    ax.set_title(f"Table 1 through the running nodes (* = trained in the paper): trained "
-                 f"{s['trained_success_pct'] or 0:.0f}%, untrained "
-                 f"{s['untrained_success_pct'] or 0:.0f}% success, "
-                 f"{s['wrong_actions']} wrong actions", fontsize=9)
-    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=7)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    plot_table1(data, path,
+                f"% of {len(data['conditions'])} utterances per sentence through speech_node -> "
+                f"nlu_node -> /hand/command",
+                f"Table 1 through the running nodes (* = trained in the paper): trained "
+                f"{s['trained_success_pct'] or 0:.0f}%, untrained "
+                f"{s['untrained_success_pct'] or 0:.0f}% success, "
+                f"{s['wrong_actions']} wrong actions",
+                success_label='success (right /hand/command)')
 
 
 def main(argv=None):
