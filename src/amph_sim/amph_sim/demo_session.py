@@ -597,6 +597,7 @@ def main(argv=None):
     sup = drv = None
     report = {'ok': False}
     log = open(os.path.join(out_dir, 'nodes.log'), 'w')
+    import amph_sim.trial  # noqa: F401  (pybullet prints its banner here, not mid-timeline)
     try:
         print('AMPH demo: scripted session in simulation (headless)')
         six_dir, model = prepare(cache, args.per_object, args.seed, timeline)
