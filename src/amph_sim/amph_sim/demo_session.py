@@ -418,7 +418,7 @@ def open_hand(drv, timeline, name):
     timeline.log(name, 'EMG: spread -> hand open')
 
 
-def session(drv, timeline, out_dir, seed, corrections=3, objects=OBJECTS,
+def session(drv, timeline, out_dir, seed, corrections=5, objects=OBJECTS,
             preference=('011_banana', 'pinch')):
     """Run the scripted session; return the summary rows and the adaptation outcome."""
     from amph_sim.trial import SETTLE_S    # judged as long after 'holding' as in a trial
@@ -559,8 +559,11 @@ def main(argv=None):
     parser.add_argument('--per-object', type=int, default=120, help='rendered images per '
                         'object for the first model')
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--corrections', type=int, default=3, help='spoken corrections '
-                        '(each on another pose of the object) before the model adapts')
+    parser.add_argument('--corrections', type=int, default=5, help='new poses on which the '
+                        'wearer meets the corrected object before the model adapts (a '
+                        'correction is spoken on each where the grasp is not the wanted one; '
+                        '3 leave the adapted banana pinch at p 0.56-0.73, near the '
+                        "controller's 0.6)")
     parser.add_argument('--emg-data', default='', help='Myo recordings (default '
                         '$AMPH_DATA/libemg/myo_dataset)')
     parser.add_argument('--objects', default=','.join(OBJECTS),
