@@ -101,19 +101,6 @@ PAPER = {'trained_success_mean': 80.0,
          'nlu_runtime_s': 0.011}
 
 
-class SegmentRecognizer(SpeechRecognizer):
-    """The recogniser, remembering the word segments of its last decode (for --agree)."""
-
-    def _decode(self, audio, decoder=None):
-        d = decoder or self.decoder
-        d.start_utt()
-        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
-        d.end_utt()
-        hyp = d.hyp()
-        self.last_seg = [(g.word, g.start_frame, g.end_frame) for g in (d.seg() or [])]
-        return hyp.hypstr if hyp else ''
-
-
 def second_opinion(rec, second, nlu, audio, got):
     """Decode the audio after the keyword with `second`; return (its command, seconds)."""
     if second is None or got is None or got[0] is None:
@@ -301,7 +288,7 @@ def main(argv=None):
     assert not corpus & {s for s, _ in UNTRAINED}, 'an untrained sentence is in the corpus'
     nlu = Understander()
     t0 = time.perf_counter()
-    rec = SegmentRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
+    rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
     second = None
     if args.agree:
         second = SpeechRecognizer(keyword='', **json.loads(args.agree))

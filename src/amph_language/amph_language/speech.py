@@ -155,6 +155,7 @@ class SpeechRecognizer:
         words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
                               garbage=self.garbage, bare=bare)
+        self.last_seg = []
         self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
                                           **options)
         self.retry = []
@@ -185,6 +186,8 @@ class SpeechRecognizer:
         d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
         hyp = d.hyp()
+        # (word, start frame, end frame) of the last decode, 100 frames a second
+        self.last_seg = [(g.word, g.start_frame, g.end_frame) for g in (d.seg() or [])]
         return hyp.hypstr if hyp else ''
 
     def recognize(self, audio, at=None):
