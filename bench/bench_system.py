@@ -47,7 +47,7 @@ import time
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from amph_common.testing import wait_until  # noqa: E402
+from amph_common.testing import SpunNodes, wait_until  # noqa: E402
 from bench_control import summary  # noqa: E402  (same statistics as the control bench)
 from benchlib import machine, write_json  # noqa: E402
 
@@ -106,7 +106,7 @@ class System:
         self.echoes = []               # (time.time(), data)
         self.status = []               # (time.time(), state, active_grasp)
         self.emg = []                  # (time.time(), sequence, stamp of 1st sample, samples)
-        self.executors, self.threads, self.nodes = [], [], []
+        self.spun = SpunNodes(ctx)
         self._SingleThreadedExecutor = SingleThreadedExecutor
         self.supervisor = None
         if mode == 'inprocess':
@@ -157,12 +157,7 @@ class System:
         self.supervisor.start_all()
 
     def _spin(self, node, executor):
-        executor.add_node(node)
-        thread = threading.Thread(target=executor.spin, daemon=True)
-        thread.start()
-        self.executors.append(executor)
-        self.threads.append(thread)
-        self.nodes.append(node)
+        self.spun.add(node, executor)
 
     # ---------------------------------------------------------------- callbacks
     def _on_setpoints(self, msg):
@@ -292,13 +287,7 @@ class System:
         return {n: p.pid for n, p in self.supervisor.procs.items()}
 
     def close(self):
-        for executor in self.executors:
-            executor.shutdown()
-        for thread in self.threads:
-            thread.join(timeout=5)
-        for node in self.nodes:
-            node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+        self.spun.close()
         if self.supervisor is not None:
             codes = self.supervisor.stop_all()
             self._log.close()

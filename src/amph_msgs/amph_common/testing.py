@@ -76,19 +76,24 @@ class SpunNodes:
     down, so a test leaves no rclpy state behind.
     """
 
-    def __init__(self, context, nodes):
+    def __init__(self, context, nodes=()):
+        self.context = context
+        self.nodes, self.executors, self.threads = [], [], []
+        for node in nodes:
+            self.add(node)
+
+    def add(self, node, executor=None):
+        """Spin `node` on `executor` (default: a new SingleThreadedExecutor) in a thread."""
         import threading
         from rclpy.executors import SingleThreadedExecutor
-        self.context = context
-        self.nodes = list(nodes)
-        self.executors, self.threads = [], []
-        for node in self.nodes:
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(node)
-            thread = threading.Thread(target=executor.spin, daemon=True)
-            thread.start()
-            self.executors.append(executor)
-            self.threads.append(thread)
+        executor = executor or SingleThreadedExecutor(context=self.context)
+        executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread.start()
+        self.nodes.append(node)
+        self.executors.append(executor)
+        self.threads.append(thread)
+        return node
 
     def close(self):
         import rclpy
@@ -98,4 +103,4 @@ class SpunNodes:
             thread.join(timeout=5)
         for node in self.nodes:
             node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        rclpy.try_shutdown(context=self.context)
