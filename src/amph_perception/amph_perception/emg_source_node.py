@@ -18,10 +18,10 @@ from amph_msgs.msg import EmgSamples
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 
 from amph_perception.emg.dataset import default_data_dir
+from amph_perception.emg.stream import stream_qos
 from amph_perception.emg.sources import (ChunkPacer, MYO_SAMPLES_PER_PACKET, MyoSource,
                                          ReplaySource, SyntheticSource)
 
@@ -71,7 +71,7 @@ class EmgSourceNode(Node):
             self.get_logger().error(f'chunk_size must be >= 1 (got {self.chunk}); using '
                                     f'{MYO_SAMPLES_PER_PACKET}')
             self.chunk = MYO_SAMPLES_PER_PACKET
-        self.pub = self.create_publisher(EmgSamples, topic, qos_profile_sensor_data)
+        self.pub = self.create_publisher(EmgSamples, topic, stream_qos())
         self.source = None
         try:
             self.source = make_source(kind, data_dir, script, repetition, loop, seed,

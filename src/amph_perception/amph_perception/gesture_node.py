@@ -21,12 +21,13 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.qos import QoSProfile
 
 from amph_perception.emg.calibration import CalibrationRoutine
 from amph_perception.emg.classifier import DEFAULT_FEATURES, GestureModel
 from amph_perception.emg.dataset import default_data_dir, load_recordings
-from amph_perception.emg.stream import GestureTracker, parse_command_map, StreamDecoder
+from amph_perception.emg.stream import (GestureTracker, parse_command_map, StreamDecoder,
+                                        stream_qos)
 
 
 def train_default(data_dir, reps, config):
@@ -111,7 +112,7 @@ class GestureNode(Node):
                                                  QoSProfile(depth=10))
         stream_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(EmgSamples, '/emg/raw', self._on_samples,
-                                 qos_profile_sensor_data, callback_group=stream_group)
+                                 stream_qos(), callback_group=stream_group)
         self.create_timer(0.05, self._check, callback_group=stream_group)
         self.create_service(Calibrate, '/emg/calibrate', self._on_calibrate,
                             callback_group=ReentrantCallbackGroup())
