@@ -261,6 +261,11 @@ class System:
         params = {'source': 'replay', 'repetition': self.repetition, 'loop': False,
                   'script': script, 'data_dir': self.data_dir}
         if self.mode == 'inprocess':
+            # every node shares one GIL here: 100 Myo-sized packets a second starve the
+            # executors for up to a second at a time (samples lost, the window emptied), so
+            # the in-process wiring check replays 8-sample chunks; the processes mode (the
+            # figures) and the demo send Myo packets
+            params['chunk_size'] = 8
             from rclpy.parameter import Parameter
             from amph_perception.emg_source_node import EmgSourceNode
             node = EmgSourceNode(context=self.context, parameter_overrides=[
