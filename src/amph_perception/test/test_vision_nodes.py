@@ -180,6 +180,9 @@ def test_collector_labels_the_decision_frame(ros):
     assert node.sent == 2
     executor.remove_node(node)
     node.destroy_node()
+    # its transient-local history must not reach the next test's recorder: wait until the
+    # collector's writer has left the graph (rclpy may defer a spun node's destruction)
+    assert wait_for(lambda: helper.count_publishers('/grasp/example') == 0)
 
 
 def _example(rgb, obj, grasp=None, i=0):
