@@ -49,7 +49,10 @@ class SpeechNode(Node):
         self._stream = None
         self.done = False
         if self.source == 'topic':
-            self.create_subscription(Int16MultiArray, '/speech/audio', self._on_audio, qos)
+            # decoding runs in the callback: keep 10 s of 0.1 s chunks queued meanwhile, so a
+            # sender faster than real time (or a burst after a network hiccup) loses no audio
+            self.create_subscription(Int16MultiArray, '/speech/audio', self._on_audio,
+                                     QoSProfile(depth=100))
         elif self.source == 'files':
             files = [f for f in self.get_parameter('files').value if f]
             if not files:
