@@ -27,7 +27,7 @@ from amph_perception.emg.dataset import default_data_dir, load_recordings
 from amph_perception.emg.evaluate import evaluate
 from amph_perception.emg.sources import ReplaySource
 from amph_perception.emg.stream import StreamDecoder
-from benchlib import machine, write_json
+from benchlib import machine, save_figure, write_json
 
 ACTIVE = ('fist', 'spread', 'wave_in', 'wave_out')
 GESTURES = ('rest',) + ACTIVE
@@ -210,10 +210,7 @@ def plot(recs, result, path):
     axes[4].set_ylim(0, 1.3)
     axes[4].set_title('window accuracy (held out)')
     axes[4].legend(fontsize=6, loc='upper center', ncol=3)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path, dpi=80)
 
 
 def main(argv=None):

@@ -31,7 +31,7 @@ from amph_language.nlu import Understander
 from amph_language.parser import normalise
 from amph_language.speech import add_noise, SpeechRecognizer
 from amph_language.synth import synthesise
-from benchlib import machine, write_json
+from benchlib import machine, save_figure, write_json
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -247,10 +247,7 @@ def plot_table1(data, path, xlabel, title, success_label='success'):
     ax.set_xlabel(xlabel)
     ax.set_title(title, fontsize=9)
     ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=7)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)
 
 
 def plot(data, path):

@@ -49,7 +49,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from amph_common.testing import SpunNodes, wait_until  # noqa: E402
 from bench_control import summary  # noqa: E402  (same statistics as the control bench)
-from benchlib import machine, write_json  # noqa: E402
+from benchlib import machine, save_figure, write_json  # noqa: E402
 
 ONSET_GESTURES = ('fist', 'spread')          # the gesture node's default command map
 SENTENCES = ('perform a tripod grasp', 'open the hand')
@@ -810,10 +810,7 @@ def plot_soak(result, path):
     b.set_ylabel('ms (median per 5 s)')
     b.set_title('queue latency')
     b.legend(fontsize=7)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path, dpi=80)
 
 
 def plot_latencies(lat, path):
@@ -850,10 +847,7 @@ def plot_latencies(lat, path):
     b.set_ylabel('ms')
     b.set_title('-> setpoints received')
     b.legend(fontsize=7)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path, dpi=80)
 
 
 # -------------------------------------------------------------------- main

@@ -23,7 +23,7 @@ import numpy as np
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-from benchlib import machine, write_json  # noqa: E402
+from benchlib import machine, save_figure, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
 # The paper's figures (Esponda & Howard 2018): p(desired grasp) before / after 20 / after 120.
 PAPER = {'011_banana': {0: 0.0, 20: 0.16, 120: 0.78}, '031_spoon': {0: 0.0, 120: 0.45},
@@ -278,9 +278,7 @@ def plot(result, path):
         ax.grid(alpha=0.3)
     axes[0][-1].legend(fontsize=7, loc='lower right')
     fig.suptitle(f'data: {result["data"]["kind"]}', fontsize=9)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 def main(argv=None):

@@ -18,3 +18,12 @@ def write_json(data, path, indent=1):
     with open(path, 'w', encoding='utf-8') as stream:
         json.dump(data, stream, indent=indent)
     print(f'wrote {path}')
+
+
+def save_figure(fig, path, dpi=80):
+    """Lay out, write (folders made as needed) and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)

@@ -36,7 +36,7 @@ import numpy as np
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(TOP, 'bench'))
 
-from benchlib import machine, write_json  # noqa: E402
+from benchlib import machine, save_figure, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
 
 
@@ -387,9 +387,7 @@ def plot(result, path):
     axes[1].legend(fontsize=7, loc='lower right')
     fig.suptitle('Experiment 3 through the running nodes (camera -> collector -> recorder/'
                  'trainer -> classifier)', fontsize=9)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 def main(argv=None):
