@@ -122,7 +122,8 @@ def test_bad_messages_are_skipped_and_silence_never_closes(harness):
 
 def test_calibrate_service_realigns_a_reversed_band(harness):
     node = gesture_node(harness, calibration_settle_s=0.3)
-    source_node(harness, source='replay', repetition=3, script='fist:3.0')
+    # a replay longer than discovery + the routine keeps its loop point out of the routine
+    source_node(harness, source='replay', repetition=3, script='fist:10.0')
     client = harness.listener.create_client(Calibrate, '/emg/calibrate')
     assert client.wait_for_service(timeout_sec=5.0)
     future = client.call_async(Calibrate.Request(gestures=['fist'], seconds_per_gesture=1.0,
