@@ -7,66 +7,47 @@ within each of the driver's control steps.
 
 import time
 
-from amph_common.testing import SpunNodes, wait_until
-from amph_control.hand_controller_node import HandControllerNode
 from amph_control.mock_hand import FirstOrderMotor, MockHand
 from amph_control.motor_driver import make_pin_factory
 from amph_control.motor_driver_node import MotorDriverNode
 from amph_control.postures import load_postures, MOTOR_NAMES
 from amph_msgs.msg import HandCommand
+from hand_rig import HandRig, near
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
 TABLE = load_postures()
 
 
-class System:
+class System(HandRig):
     """Controller, driver (with the pretend hand) and a probe, each on its own thread."""
 
+    probe_name = 'safety_probe'
+
     def __init__(self, models=None):
-        self.context = Context()
-        rclpy.init(context=self.context)
+        self.models = models
+        super().__init__()
+
+    def build(self):
         self.factory = make_pin_factory('mock')
-        self.controller = HandControllerNode(context=self.context)
         self.driver = MotorDriverNode(pin_factory=self.factory, context=self.context)
         # The motors turn inside the driver's control steps, on its clock (see MockHand).
-        self.hand = MockHand(self.driver.core, self.factory, models=models).couple()
-        self.probe = Node('safety_probe', context=self.context)
-        self.command_pub = self.probe.create_publisher(HandCommand, '/hand/command',
-                                                       QoSProfile(depth=10))
+        self.hand = MockHand(self.driver.core, self.factory, models=self.models).couple()
         self.faults = []
         self.probe.create_subscription(String, '/motor_driver/faults',
                                        lambda m: self.faults.append(m.data),
                                        QoSProfile(depth=10))
-        self.spun = SpunNodes(self.context, (self.controller, self.driver, self.probe))
-        assert self.wait(lambda: self.command_pub.get_subscription_count() >= 2)
-
-    def wait(self, condition, timeout=8.0):
-        return wait_until(condition, timeout, period=0.002)
-
-    def command(self, action, grasp=''):
-        self.command_pub.publish(HandCommand(action=action, grasp=grasp, source='test'))
+        return [self.driver]
 
     def angles(self):
         return self.driver.core.states()[1]
 
-    def close(self):
-        self.spun.close()
-
 
 @pytest.fixture
 def system():
-    s = System()
-    yield s
-    s.close()
-
-
-def near(values, targets, tol):
-    return all(abs(v - t) <= tol for v, t in zip(values, targets))
+    with System() as s:
+        yield s
 
 
 def test_a_grasp_reaches_the_posture_through_the_driver(system):
@@ -125,8 +106,7 @@ def test_power_down_opens_then_the_driver_turns_the_motors_off(system):
 def test_an_object_in_the_way_stalls_one_motor_which_is_cut_and_reported():
     models = [FirstOrderMotor() for _ in MOTOR_NAMES]
     models[2].blocked_above = 2.0                         # the middle finger meets an object
-    system = System(models=models)
-    try:
+    with System(models=models) as system:
         system.command(HandCommand.GRASP, 'cylindrical')
         assert system.wait(lambda: any('middle_flex stalled' in f for f in system.faults)), \
             system.faults
@@ -136,5 +116,3 @@ def test_an_object_in_the_way_stalls_one_motor_which_is_cut_and_reported():
         assert not any('thumb_flex' in f or 'index_flex' in f for f in system.faults)
         system.command(HandCommand.OPEN)
         assert system.wait(lambda: near(system.angles(), [0.0] * 6, 0.05)), system.angles()
-    finally:
-        system.close()

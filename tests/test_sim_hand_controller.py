@@ -6,15 +6,11 @@ simulator's tendon hand executes them; STOP and POWER_DOWN reach the simulated m
 
 import time
 
-from amph_common.testing import SpunNodes, wait_until
-from amph_control.hand_controller_node import HandControllerNode
 from amph_control.postures import load_postures, MOTOR_NAMES
 from amph_msgs.msg import HandCommand, HandStatus
 from amph_msgs.srv import PlaceObject
+from hand_rig import HandRig, near
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
@@ -24,49 +20,32 @@ from amph_sim.simulator_node import SimulatorNode
 TABLE = load_postures()
 
 
-class System:
+class System(HandRig):
     """Controller, simulator and a probe, each spun on its own thread."""
 
-    def __init__(self):
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.controller = HandControllerNode(context=self.context)
+    probe_name = 'sim_probe'
+    timeout = 15.0
+    period = 0.01
+
+    def build(self):
         self.sim = SimulatorNode(context=self.context, parameter_overrides=[
             Parameter('camera_fps', value=0.0)])
-        self.probe = Node('sim_probe', context=self.context)
         self.status = None
-        self.command_pub = self.probe.create_publisher(HandCommand, '/hand/command',
-                                                       QoSProfile(depth=10))
         self.probe.create_subscription(HandStatus, '/hand/status',
                                        lambda m: setattr(self, 'status', m),
                                        QoSProfile(depth=10))
         self.place = self.probe.create_client(PlaceObject, '/sim/place_object')
         self.reset = self.probe.create_client(Trigger, '/sim/reset')
-        self.spun = SpunNodes(self.context, (self.controller, self.sim, self.probe))
-        assert self.wait(lambda: self.command_pub.get_subscription_count() >= 2)
-
-    def wait(self, condition, timeout=15.0):
-        return wait_until(condition, timeout, period=0.01)
-
-    def command(self, action, grasp=''):
-        self.command_pub.publish(HandCommand(action=action, grasp=grasp, source='test'))
+        return [self.sim]
 
     def measured(self):
         return [self.sim.world.model.measured[m] for m in MOTOR_NAMES]
 
-    def close(self):
-        self.spun.close()
-
 
 @pytest.fixture
 def system():
-    s = System()
-    yield s
-    s.close()
-
-
-def near(values, targets, tol):
-    return all(abs(v - t) <= tol for v, t in zip(values, targets))
+    with System() as s:
+        yield s
 
 
 def test_grasp_reaches_the_posture_and_open_returns(system):
