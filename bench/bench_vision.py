@@ -2,6 +2,11 @@
 
     python bench/bench_vision.py --data out/render/train --test out/render/test
     python bench/bench_vision.py            # no data: synthetic shapes (reported as such)
+    python bench/bench_vision.py --data D --test T --arch cnn cnn:fixed-0 paper_mlp
+
+An --arch entry NAME:PREPROCESSING runs that network on another preprocessing of the images
+(e.g. cnn:fixed-0, the path before auto-exposure) for comparison in the same run; speed and
+memory are measured for the plain names (the current preprocessing).
 
 Trains each model (the default CNN, the paper's MLP baseline) on six objects, then adds
 banana examples 20 at a time (fast adaptation) up to 120, evaluating all seven objects on
@@ -76,7 +81,8 @@ def per_object(model, x, y, objects):
     for obj in sorted(set(objects)):
         m = objects == obj
         out[obj] = {'p_desired': float(post[m, y[m]].mean()),
-                    'correct': float((post[m].argmax(1) == y[m]).mean()), 'n': int(m.sum())}
+                    'correct': float((post[m].argmax(1) == y[m]).mean()), 'n': int(m.sum()),
+                    'wrong': int((post[m].argmax(1) != y[m]).sum())}
     out['_all'] = {'correct': float((post.argmax(1) == y).mean()), 'n': int(len(y))}
     return out
 
@@ -155,6 +161,8 @@ def goals(curve):
     drops = {o: max(0.0, max(start[o]['correct'] - s['objects'][o]['correct']
                              for s in steps)) * 100
              for o in start if o not in ('_all', NEW_OBJECT)}
+    # The same drops in held-out images (1 image = 100 / n points).
+    drop_images = {o: int(round(d * start[o]['n'] / 100)) for o, d in drops.items()}
     worst = min(final[o]['correct'] for o in final if o != '_all')
     full = curve['full_retrain_at_end']['objects']
     worst_full = min(full[o]['correct'] for o in full if o != '_all')
@@ -167,7 +175,10 @@ def goals(curve):
         'banana_correct_after_20': {'value': first[NEW_OBJECT]['correct'], 'goal': '>= 0.90',
                                     'met': first[NEW_OBJECT]['correct'] >= 0.90},
         'max_drop_other_objects_points': {'value': max(drops.values()), 'per_object': drops,
-                                          'goal': '<= 2', 'met': max(drops.values()) <= 2},
+                                          'per_object_images': drop_images,
+                                          'held_out_per_object': start[NEW_OBJECT]['n'],
+                                          'goal': '<= 2',
+                                          'met': max(drops.values()) <= 2 + 1e-9},
     }
 
 
@@ -299,7 +310,8 @@ def main(argv=None):
     from amph_common import GRASPS
 
     from amph_perception.vision import PAPER_OBJECT_GRASPS
-    from amph_perception.vision.preprocess import preprocess_batch
+    from amph_perception.vision.preprocess import (check_preprocessing, PREPROCESSING,
+                                                   preprocess_batch)
     images, objects, t_images, t_objects, data_info = get_data(args)
     unknown = sorted(set(objects) - set(PAPER_OBJECT_GRASPS))
     if unknown or NEW_OBJECT not in objects:
@@ -308,26 +320,36 @@ def main(argv=None):
     objs, objt = np.array(objects), np.array(t_objects)
     y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[o]) for o in objs])
     yt = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[o]) for o in objt])
-    x, xt = preprocess_batch(images), preprocess_batch(t_images)
+    specs = [(spec,) + tuple(spec.partition(':')[::2]) for spec in args.arch]
+    for _spec, _arch, prep in specs:
+        check_preprocessing(prep or PREPROCESSING)
+    inputs = {}
+    for prep in sorted({p or PREPROCESSING for _s, _a, p in specs} | {PREPROCESSING}):
+        inputs[prep] = (preprocess_batch(images, prep), preprocess_batch(t_images, prep))
+    x, xt = inputs[PREPROCESSING]
     # Banana examples in a fixed random order (the order the wearer would show them).
     order = np.random.default_rng(args.seed).permutation(len(y))
     x, y, objs = x[order], y[order], objs[order]
+    inputs = {k: (v[0][order], v[1]) for k, v in inputs.items()}
     print(f'data: {data_info["kind"]}: {len(y)} training images, {len(yt)} held-out',
           flush=True)
     result = {'machine': machine(),
               'data': dict(data_info, n_train=int(len(y)), n_test=int(len(yt)),
                            per_object_train={o: int((objs == o).sum()) for o in set(objs)}),
-              'paper': PAPER, 'models': {}, 'speed': {}}
+              'paper': PAPER, 'models': {}, 'speed': {}, 'preprocessing': PREPROCESSING}
     if args.speed_only:
         with open(args.out) as f:
             result['models'] = json.load(f)['models']
-    for arch in args.arch if not args.speed_only else ():
-        print(f'{arch}: adaptation experiment', flush=True)
-        result['models'][arch] = experiment(arch, x, y, objs, xt, yt, objt, args.step, args.seed)
+    for spec, arch, prep in specs if not args.speed_only else ():
+        print(f'{spec}: adaptation experiment', flush=True)
+        px, pxt = inputs[prep or PREPROCESSING]
+        result['models'][spec] = experiment(arch, px, y, objs, pxt, yt, objt, args.step,
+                                            args.seed)
+        result['models'][spec]['preprocessing'] = prep or PREPROCESSING
     npz = os.path.join(TOP, 'out', 'bench', 'vision_inputs.npz')
     os.makedirs(os.path.dirname(npz), exist_ok=True)
     np.savez(npz, x=x, y=y, frame=images[0])
-    for arch in args.arch:
+    for arch in (a for spec, a, prep in specs if not prep):
         print(f'{arch}: speed and memory', flush=True)
         result['speed'][arch] = {
             'inference_1_thread': measure('infer', arch, {'npz': npz, 'threads': 1,
@@ -341,6 +363,7 @@ def main(argv=None):
     result['speed']['idle_process'] = measure('idle', 'cnn', {'npz': npz, 'threads': 1})
     os.unlink(npz)
     result['machine']['load_average_at_end'] = os.getloadavg()
+    result['goals_by_model'] = {spec: goals(curve) for spec, curve in result['models'].items()}
     if 'cnn' in result['models']:
         result['goals'] = goals(result['models']['cnn'])
         sp = result['speed']['cnn']
@@ -418,6 +441,15 @@ def print_table(result):
                   f'(accuracy {k["accuracy"]:.3f})  correct rejected '
                   f'{r["correct_rejected"]:.3f} -> {k["correct_rejected"]:.3f}  accepted '
                   f'correct {r["accepted_correct"]:.3f} -> {k["accepted_correct"]:.3f}')
+    for spec, gs in result.get('goals_by_model', {}).items():
+        print(f'\n{spec}: accuracy goals (held-out views, '
+              f'{gs["max_drop_other_objects_points"]["held_out_per_object"]} per object)')
+        for name, g in gs.items():
+            print(f'  {name}: {g["value"]:.3f} (goal {g["goal"]}) '
+                  f'{"MET" if g["met"] else "NOT MET"}')
+        drops = gs['max_drop_other_objects_points']['per_object_images']
+        print('  largest drop in images: ' + ', '.join(f'{o} {n}' for o, n in drops.items()))
+    print('\ndefault model (cnn), all goals:')
     for name, g in result.get('goals', {}).items():
         print(f'  goal {name}: {g["value"]:.3f} (goal {g["goal"]}) '
               f'{"MET" if g["met"] else "NOT MET"}')

@@ -7,8 +7,8 @@ from amph_common import GRASPS
 import numpy as np
 import torch
 
-from amph_perception.vision.model_io import model_from_bytes
-from amph_perception.vision.preprocess import preprocess, preprocess_batch
+from amph_perception.vision.model_io import model_from_bytes, preprocessing_of
+from amph_perception.vision.preprocess import PREPROCESSING, preprocess, preprocess_batch
 
 
 @dataclass
@@ -28,9 +28,11 @@ class GraspClassifier:
         """Use `model` (a torch module of `architecture`) in eval mode.
 
         The posteriors are calibrated by the model's `temperature` (1.0 when it has none);
-        `calibrated` says whether the model file carried one.
+        `calibrated` says whether the model file carried one. Images are preprocessed the
+        way the model was trained (`model.preprocessing`, set when its file is loaded).
         """
         self.model = model.eval()
+        self.preprocessing = preprocessing_of(model)
         self.architecture = architecture
         self.version = version
         self.calibrated = bool(calibrated)
@@ -44,6 +46,9 @@ class GraspClassifier:
         """Return a one-line description for logs: version, architecture, calibration."""
         cal = (f'temperature {self.temperature:.3g}' if self.calibrated else
                'uncalibrated: the file predates calibration, posteriors are raw softmax')
+        if self.preprocessing != PREPROCESSING:
+            cal += (f'; WARNING: older preprocessing {self.preprocessing!r} (no auto-exposure), '
+                    f'applied to it; retrain for {PREPROCESSING!r}')
         return f'{self.version} ({self.architecture}, {cal})'
 
     @classmethod
@@ -56,7 +61,7 @@ class GraspClassifier:
     def predict(self, image):
         """Classify one RGB uint8 image (any accepted size); return a Prediction."""
         start = time.perf_counter()
-        x = torch.from_numpy(preprocess(image)).unsqueeze(0)
+        x = torch.from_numpy(preprocess(image, self.preprocessing)).unsqueeze(0)
         with torch.inference_mode():
             post = _softmax(self.model, x)[0].numpy().astype(np.float64)
         idx = int(np.argmax(post))
@@ -64,7 +69,7 @@ class GraspClassifier:
 
     def posteriors(self, images, batch_size=256):
         """Classify a sequence of RGB images; return an (N, 6) array of probabilities."""
-        return posteriors_of(self.model, preprocess_batch(images), batch_size)
+        return posteriors_of(self.model, preprocess_batch(images, self.preprocessing), batch_size)
 
 
 def _views(model, x):

@@ -1,8 +1,10 @@
 """Grasp models as safetensors bytes: weights plus metadata, loaded without pickle.
 
 A model file is a safetensors file whose metadata names the architecture, the class names,
-the version and the calibration temperature (the posteriors are softmax(logits / T); files
-written before calibration existed have none and load with T = 1, uncalibrated); loading
+the version, the calibration temperature (the posteriors are softmax(logits / T); files
+written before calibration existed have none and load with T = 1, uncalibrated) and the
+preprocessing the network was trained with (files written before auto-exposure name none and
+load with the legacy preprocessing, which the classifier then applies to them); loading
 parses a JSON header and raw tensors, so it cannot run code. Pickle (torch.save) checkpoints
 are refused.
 """
@@ -18,6 +20,8 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
 from amph_perception.vision.models import ARCHITECTURES, build_model
+from amph_perception.vision.preprocess import (check_preprocessing, LEGACY_PREPROCESSING,
+                                               PREPROCESSING)
 
 FORMAT = 'amph-grasp-model-1'
 #: Largest header accepted (bytes); a real header is a few kB.
@@ -36,6 +40,25 @@ class ModelInfo:
     temperature: float = 1.0
     #: False for files written before calibration existed (they carry no temperature).
     calibrated: bool = True
+    #: The preprocessing the network was trained with (preprocess.PREPROCESSINGS).
+    preprocessing: str = PREPROCESSING
+
+    @property
+    def warning(self):
+        """Return a one-line warning about an older model file, or ''."""
+        notes = []
+        if not self.calibrated:
+            notes.append('uncalibrated (the file predates calibration)')
+        if self.preprocessing != PREPROCESSING:
+            notes.append(f'trained with the older preprocessing {self.preprocessing!r} '
+                         f'(no auto-exposure), which is applied to it; retrain to use '
+                         f'{PREPROCESSING!r}')
+        return '; '.join(notes)
+
+
+def preprocessing_of(model):
+    """Return the preprocessing a network was trained with (the current one if unset)."""
+    return getattr(model, 'preprocessing', PREPROCESSING)
 
 
 def model_to_bytes(model, info):
@@ -45,11 +68,13 @@ def model_to_bytes(model, info):
     else the ModelInfo's.
     """
     temperature = getattr(model, 'temperature', info.temperature)
+    preprocessing = check_preprocessing(getattr(model, 'preprocessing', info.preprocessing))
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
     meta = {'format': FORMAT, 'architecture': info.architecture, 'version': info.version,
             'class_names': json.dumps(list(info.class_names)),
             'metrics': json.dumps(info.metrics, default=_json_default),
-            'temperature': repr(_check_temperature(temperature))}
+            'temperature': repr(_check_temperature(temperature)),
+            'preprocessing': preprocessing}
     return st_save(tensors, metadata=meta)
 
 
@@ -102,6 +127,11 @@ def model_from_bytes(data):
     except json.JSONDecodeError:
         raise ValueError('model metadata is not valid JSON') from None
     temperature = _check_temperature(meta.get('temperature', 1.0))
+    preprocessing = meta.get('preprocessing', LEGACY_PREPROCESSING)
+    try:
+        check_preprocessing(preprocessing)
+    except ValueError as exc:
+        raise ValueError(f'model needs an {exc}: written by a newer version?') from None
     if class_names != tuple(GRASPS):
         raise ValueError(f'model classes {list(class_names)} are not the six grasps in order')
     try:
@@ -117,8 +147,9 @@ def model_from_bytes(data):
         raise ValueError(f'weights do not fit {arch}: {detail}') from None
     model.eval()
     model.temperature = temperature
+    model.preprocessing = preprocessing
     return model, ModelInfo(arch, meta.get('version', ''), class_names, metrics, temperature,
-                            'temperature' in meta)
+                            'temperature' in meta, preprocessing)
 
 
 def write_atomic(path, data):

@@ -1,4 +1,12 @@
-"""Image conversion and the single preprocessing path used in training and inference."""
+"""Image conversion and the single preprocessing path used in training and inference.
+
+The path: resize to 80x60 (area), scale to 0..1, auto-exposure (one gain for the whole image
+so its centre-weighted mean brightness reaches EXPOSURE_TARGET, as a camera's automatic
+exposure does; the gain is limited to EXPOSURE_GAIN and highlights saturate), then the fixed
+normalisation (MEAN, STD). Each model file names the preprocessing it was trained with;
+files from before auto-exposure name none and are run with LEGACY_PREPROCESSING (no
+auto-exposure), so they still give the answers they gave.
+"""
 
 import os
 
@@ -11,6 +19,16 @@ HEIGHT = 60
 #: Normalisation applied after scaling to 0..1.
 MEAN = 0.5
 STD = 0.25
+#: Name of the current preprocessing (stored in every model file).
+PREPROCESSING = 'exposure-1'
+#: The preprocessing of model files that name none (written before auto-exposure).
+LEGACY_PREPROCESSING = 'fixed-0'
+PREPROCESSINGS = (LEGACY_PREPROCESSING, PREPROCESSING)
+#: Auto-exposure: target of the centre-weighted mean luminance (0..1) and gain limits.
+EXPOSURE_TARGET = 0.45
+EXPOSURE_GAIN = (0.5, 4.0)
+#: Width of the centre weighting (a Gaussian), as a fraction of the image's width/height.
+METERING_SIGMA = 0.25
 #: Image sizes accepted from a camera (pixels).
 MIN_SIDE = 8
 MAX_SIDE = 8192
@@ -85,17 +103,55 @@ def resize(image):
     return cv2.resize(arr, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
 
 
-def preprocess(image):
-    """Return the network input of one RGB image: float32 array (3, 60, 80), normalised."""
-    small = resize(image).astype(np.float32) * (1.0 / 255.0)
+def _metering_weights():
+    yy, xx = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    w = np.exp(-0.5 * (((xx - (WIDTH - 1) / 2) / (METERING_SIGMA * WIDTH)) ** 2
+                       + ((yy - (HEIGHT - 1) / 2) / (METERING_SIGMA * HEIGHT)) ** 2))
+    # Luminance (Rec. 601) weights folded in: one dot product meters an HxWx3 image.
+    lum = np.array([0.299, 0.587, 0.114])
+    return (w[:, :, None] * lum / w.sum()).astype(np.float32)
+
+
+_METERING = _metering_weights()
+
+
+def exposure_gain(small):
+    """Return the auto-exposure gain of an 80x60 RGB image scaled to 0..1."""
+    level = float(np.tensordot(small, _METERING, axes=3))
+    lo, hi = EXPOSURE_GAIN
+    return float(np.clip(EXPOSURE_TARGET / max(level, 1e-6), lo, hi))
+
+
+def auto_exposure(small):
+    """Return an 80x60 RGB image (0..1) exposed to EXPOSURE_TARGET (highlights saturate)."""
+    return np.minimum(small * exposure_gain(small), 1.0, dtype=np.float32)
+
+
+def check_preprocessing(method):
+    """Return `method` if it names a known preprocessing, else raise ValueError."""
+    if method not in PREPROCESSINGS:
+        raise ValueError(f'unknown preprocessing {method!r} (known: {", ".join(PREPROCESSINGS)})')
+    return method
+
+
+def preprocess(image, method=PREPROCESSING):
+    """Return the network input of one RGB image: float32 array (3, 60, 80), normalised.
+
+    `method` is the preprocessing a model was trained with (its file names it).
+    """
+    check_preprocessing(method)
+    small = resize(image).astype(np.float32) * np.float32(1.0 / 255.0)
+    if method != LEGACY_PREPROCESSING:
+        small = auto_exposure(small)
     return ((small - MEAN) / STD).transpose(2, 0, 1).copy()
 
 
-def preprocess_batch(images):
+def preprocess_batch(images, method=PREPROCESSING):
     """Return the stacked network inputs (N, 3, 60, 80) of a sequence of RGB images."""
+    check_preprocessing(method)
     if len(images) == 0:
         return np.zeros((0, 3, HEIGHT, WIDTH), np.float32)
-    return np.stack([preprocess(img) for img in images])
+    return np.stack([preprocess(img, method) for img in images])
 
 
 def load_image(path):

@@ -12,8 +12,9 @@ from amph_common import GRASPS
 import numpy as np
 
 from amph_perception.vision.dataset import load_examples
-from amph_perception.vision.model_io import ModelInfo, model_from_bytes, model_to_bytes
-from amph_perception.vision.preprocess import preprocess
+from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_to_bytes,
+                                             preprocessing_of)
+from amph_perception.vision.preprocess import preprocess, PREPROCESSING
 from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, recipe_for,
                                             train_default, train_paper)
 
@@ -59,16 +60,17 @@ class RetrainEngine:
         self.current = model_from_bytes(data)
         return self.current[1]
 
-    def _inputs(self, examples):
-        todo = [e for e in examples if e.png not in self._cache]
+    def _inputs(self, examples, method=PREPROCESSING):
+        """Network inputs of `examples`, preprocessed by `method` (the model's own)."""
+        todo = [e for e in examples if (e.png, method) not in self._cache]
         images, _labels, _objs, skipped = load_examples(todo)
         bad = {s[0] for s in skipped}
         ok = [e for e in todo if e.id not in bad]
         for ex, img in zip(ok, images):
-            self._cache[ex.png] = preprocess(img)
-        kept = [e for e in examples if e.png in self._cache]
+            self._cache[ex.png, method] = preprocess(img, method)
+        kept = [e for e in examples if (e.png, method) in self._cache]
         if kept:
-            x = np.stack([self._cache[e.png] for e in kept])
+            x = np.stack([self._cache[e.png, method] for e in kept])
         else:
             x = np.zeros((0, 3, 60, 80), np.float32)
         y = np.array([GRASPS.index(e.grasp) for e in kept], np.int64)
@@ -115,12 +117,13 @@ class RetrainEngine:
         if self.current is None:
             raise RetrainError('no current model to adapt: run a FULL retrain first')
         newest = int(newest) or self.adapt_newest
-        examples, x, y, skipped = self._inputs(self.store.examples())
+        model, info = self.current
+        # An older model keeps the preprocessing it was trained with (its file says which).
+        examples, x, y, skipped = self._inputs(self.store.examples(), preprocessing_of(model))
         if len(y) == 0:
             raise RetrainError('no stored examples to adapt from')
         n_new = min(newest, len(y))
         x_new, y_new, x_old, y_old = x[-n_new:], y[-n_new:], x[:-n_new], y[:-n_new]
-        model, info = self.current
         before = evaluate(model, x_old, y_old) if len(y_old) else None
         recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
         adapted = adapt(model, x_new, y_new, x_old, y_old, recipe)
@@ -141,7 +144,8 @@ class RetrainEngine:
         version = self.versions.next_version(kind)
         duration = time.perf_counter() - start
         metrics['duration_s'] = duration
-        info = ModelInfo(arch, version, tuple(GRASPS), metrics)
+        info = ModelInfo(arch, version, tuple(GRASPS), metrics,
+                         preprocessing=preprocessing_of(model))
         data = model_to_bytes(model, info)
         self.versions.save(version, data)
         self.current = (model, info)
