@@ -29,7 +29,7 @@ postures:
   open:        {targets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], speed: 12.0}
   cylindrical: {targets: [3.0, 7.0, 7.0, 7.0, 7.0, 0.8], speed: 8.0}
   spherical:   {targets: [3.0, 5.5, 5.5, 5.5, 5.5, 0.8], speed: 8.0}
-  hook:        {targets: [0.0, 5.0, 5.0, 5.0, 5.0, 0.0], speed: 8.0}
+  hook:        {targets: [0.0, 7.0, 7.0, 7.0, 7.0, 0.0], speed: 8.0}   # thumb out, fingers fully curled round a bar
   lateral:     {targets: [6.0, 7.0, 7.0, 7.0, 7.0, 0.0], speed: 8.0}
   pinch:       {targets: [1.0, 5.0, 0.0, 0.0, 0.0, 1.5], speed: 6.0}
   tripod:      {targets: [2.0, 5.5, 5.5, 0.0, 0.0, 1.5], speed: 6.0}

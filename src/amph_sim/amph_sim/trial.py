@@ -1,6 +1,7 @@
 """One grasp trial: offer the object, execute the grasp, lift, shake, judge (no rclpy).
 
-The object stands at a randomised pose within reach in front of the palm; the grasp is
+The object stands at a randomised pose within reach in front of the palm (a handle offered
+for a hook grasp: around the straight fingers, see offer_through_handle); the grasp is
 executed by amph_control's HandController (the same code as the live system, at its node's
 50 Hz default rate): the thumb pre-shapes to the grasp's opposition, then the fingers close
 at the posture's speed, and the posture is held until the motors settle. Then the hand lifts
@@ -10,13 +11,17 @@ than 3 cm relative to the palm between 0.2 s after the grasp settled and the end
 shake, i.e. it travelled up with the hand and stayed there.
 """
 
+from dataclasses import dataclass
 import math
+import random
 
 import numpy as np
 import pybullet as pb
 
 from amph_control.hand_controller import HOLDING, HandController
 from amph_control.postures import load_postures, MOTOR_NAMES
+
+from amph_sim import objects
 
 LIFT_M = 0.12
 SHAKE_M = 0.02
@@ -95,15 +100,120 @@ def lift_hand(world, start, height, seconds=1.0):
     return np.array(world.hand_position)
 
 
+@dataclass(frozen=True)
+class Handle:
+    """Where a handle's opening is, for a hook grasp through it.
+
+    anchor: a mesh-frame point in the opening, midway between the body and the bar, at the
+    height of the middle of the finger stack; yaw: the object's turn on its stand that
+    points the opening along the fingers (bar on their palmar side, body on their back);
+    palm: the palm-frame point the anchor is put at (on the fingers' axis, x = 0.004).
+    """
+
+    anchor: tuple
+    yaw: float
+    palm: tuple
+
+
+_PITCHER_AXIS = (-0.013, 0.037)           # the body's axis in the mesh (objects.py)
+_PITCHER_HANDLE_DEG = 42.0                # the bar's direction round it (36-48 deg)
+
+#: Handles offered for a hook. The pitcher's opening is 2.1-2.5 cm between body and bar (the
+#: mesh; 2.1 cm in its upper third) and 9.9 cm tall (z 0.104-0.203 m); the fingers are
+#: 1.6-1.9 cm thick and stack 7.7 cm. Its centre line is 7.05 cm from the axis; the stack's
+#: top (the index) 1.3 cm under the upper junction; the bar on the proximal phalanges
+#: just short of the PIP joints (palm z 0.123, PIP at 0.135) so that the PIP and DIP
+#: joints curl round it, and the back of the palm clears the body (it needs z >= 0.121).
+HANDLES = {
+    '019_pitcher_base': Handle(
+        anchor=(_PITCHER_AXIS[0] + 0.0705 * math.cos(math.radians(_PITCHER_HANDLE_DEG)),
+                _PITCHER_AXIS[1] + 0.0705 * math.sin(math.radians(_PITCHER_HANDLE_DEG)),
+                0.1515),
+        yaw=-math.radians(_PITCHER_HANDLE_DEG), palm=(0.004, 0.0, 0.123)),
+}
+
+
+def _pitcher_hook_parts(mesh):
+    """Return an OBJ of the pitcher as convex parts that keep its handle's opening open.
+
+    objects.py's split (body, bar, two junctions as four hulls) leaves 1.4 cm between the
+    hull of the whole body (as wide as its widest slice) and the hull of the whole bar
+    (whose curved ends reach in): a 1.9 cm finger cannot enter. Here the body is cut in
+    1 cm slices (each hull follows the body's taper: 5.7-6.1 cm radius where the fingers
+    go) and the bar in 2 cm segments (inner face 8.0-8.3 cm out), which leaves the mesh's
+    2.1-2.5 cm; the junctions are as in objects.py. The pitcher then also stands upright on
+    its flat bottom (the whole body's hull rocked it 1-2 degrees).
+    """
+    v = mesh.vertices
+    rel = v[:, :2] - np.array(_PITCHER_AXIS)
+    radius = np.linalg.norm(rel, axis=1)
+    angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    sector = (angle > 25) & (angle < 60)
+    z = v[:, 2]
+    body = ~(sector & (radius > 0.066))
+    edges = [-0.01, 0.05, 0.08] + [0.09 + 0.01 * k for k in range(13)] + [0.25]
+    bar = [0.095 + 0.02 * k for k in range(6)] + [0.215]
+    parts = [body & (z >= lo - 0.001) & (z <= hi + 0.001) for lo, hi in zip(edges, edges[1:])]
+    parts += [sector & (radius > 0.0805) & (z >= lo - 0.001) & (z <= hi + 0.001)
+              for lo, hi in zip(bar, bar[1:])]
+    parts += [sector & (radius > 0.062) & (z > 0.07) & (z < 0.104),      # lower junction
+              sector & (radius > 0.062) & (z > 0.202) & (z < 0.235)]     # upper junction
+    return objects._hulls_obj(v, [p for p in parts if p.sum() >= 4])
+
+
+def use_hook_decomposition():
+    """Collide the pitcher as _pitcher_hook_parts (cached apart from objects.py's split).
+
+    This belongs in objects.py (HAND_MADE_PARTS, HAND_MADE_VERSION); until it moves there
+    it is registered from here, and steps aside once objects.py has its own replacement.
+    """
+    name = '019_pitcher_base'
+    if objects.HAND_MADE_PARTS.get(name) is getattr(objects, '_pitcher_parts', None):
+        objects.HAND_MADE_PARTS[name] = _pitcher_hook_parts
+        objects.HAND_MADE_VERSION = f'{objects.HAND_MADE_VERSION}-hook1'
+
+
+use_hook_decomposition()
+
+
 def offer(world, name, seed, randomize=True):
     """Open the hand at once and offer `name` at a trial's pose (seeded); return the spec.
 
     The pose is the object's own (objects.py: its place or offset in the palm frame, yaw
     and stand), jittered by `seed` when randomize; the object then rests 0.1 s on its stand.
+    An object with a handle in HANDLES is offered through it instead (offer_through_handle).
     grasp_trial and the live simulator's /sim/place_object both offer objects this way.
     """
     world.reset_hand()
+    if name in HANDLES:
+        return offer_through_handle(world, name, seed, randomize)
     spec = world.place_object(name, randomize=randomize, seed=seed)
+    world.step(24)
+    return spec
+
+
+def offer_through_handle(world, name, seed, randomize=True):
+    """Offer `name` with its handle's opening round the straight fingers (a hook grasp).
+
+    Where a wearer's slide ends: the fingers, extended, through the handle (the bar on
+    their palmar side, the body behind them) up to the proximal phalanges, the object
+    still on its stand. When randomize, the object is shifted by `seed` +-3 mm along the
+    fingers and vertically, +-0.5 mm across the opening (it has about 1 mm of play round
+    the index) and turned +-2 degrees. Rests 0.1 s. The slide itself is not simulated:
+    the index has under 1 mm of play in the opening's upper third, so its friction drags
+    the pitcher along (2 cm, until the bar sits at the PIP joints, where flexing buckles
+    the fingers).
+    """
+    handle = HANDLES[name]
+    spec = world.load_object(name)
+    jitter, yaw = np.zeros(3), handle.yaw
+    if randomize:
+        rng = random.Random(seed)
+        jitter = np.array((rng.uniform(-0.0005, 0.0005), rng.uniform(-0.003, 0.003),
+                           rng.uniform(-0.003, 0.003)))
+        yaw += rng.uniform(-0.035, 0.035)
+    world.pose_object_at(world.palm_to_world(np.array(handle.palm) + jitter), yaw,
+                         anchor=handle.anchor)
     world.step(24)
     return spec
 
