@@ -19,7 +19,7 @@ sys.path.insert(0, os.path.join(TOP, 'src', 'amph_sim'))
 from benchlib import machine, write_json  # noqa: E402
 
 
-def real_time_factor(seconds=10.0, hand_params=None, **world_options):
+def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, **world_options):
     """Return (RTF with tendons, RTF of plain pybullet on the same motion) for the mug grasp.
 
     Run 1: the tendon hand (motors, encoders, PIDs, cords, springs) closes the cylindrical
@@ -27,6 +27,8 @@ def real_time_factor(seconds=10.0, hand_params=None, **world_options):
     fresh, identical world replays those torques with nothing but pybullet calls (one
     setJointMotorControlArray and one stepSimulation per step): plain PyBullet on the same
     scene and the same motion, so the difference is the cost of our per-step Python.
+    clock: time.perf_counter (wall, the default) or time.thread_time (this thread's CPU
+    time: less sensitive to other jobs on a shared machine).
     """
     import pybullet as pb
 
@@ -50,19 +52,150 @@ def real_time_factor(seconds=10.0, hand_params=None, **world_options):
                     recorded.append(torques)
                     return torques
                 world.model.step_lists = record
-                start = time.perf_counter()
+                start = clock()
                 world.step(steps)
             else:
                 hand, indices, c = world.hand, world._indices, world.client
-                start = time.perf_counter()
+                start = clock()
                 for torques in recorded:
                     pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL,
                                                  forces=torques, physicsClientId=c)
                     pb.stepSimulation(physicsClientId=c)
-            rates.append(steps * world.timestep / (time.perf_counter() - start))
+            rates.append(steps * world.timestep / (clock() - start))
         finally:
             world.close()
     return tuple(rates)
+
+
+def step_breakdown(seconds=4.0, obj='025_mug', grasp='cylindrical', **world_options):
+    """Split the per-step time of a grasp into physics, tendon model and joint I/O.
+
+    The World.step loop, timed part by part (thread CPU time, so other jobs on a shared
+    machine count less): pb.stepSimulation; our tendon/motor/PID model (step_lists);
+    reading the joints and writing the torques. Steps are binned by whether the hand
+    touched the object before them ('contact') or not ('free': the fingers still closing,
+    or no object). Returns {bin: {steps, us_per_step, physics_us, model_us, io_us, rtf}}.
+    """
+    import pybullet as pb
+
+    from amph_control.postures import load_postures, MOTOR_NAMES
+    from amph_sim.world import World
+    clock = time.thread_time
+    world = World(**world_options)
+    bins = {}
+    try:
+        if obj:
+            world.place_object(obj)
+        world.step(10)
+        world.set_setpoints(dict(zip(MOTOR_NAMES, load_postures()[grasp].targets)))
+        hand, indices, c, dt = world.hand, world._indices, world.client, world.timestep
+        names, model_step = world.joint_names, world.model.step_lists
+        for _ in range(int(seconds / dt)):
+            touching = bool(obj) and bool(pb.getContactPoints(hand, world.object,
+                                                              physicsClientId=c))
+            t0 = clock()
+            states = pb.getJointStates(hand, indices, physicsClientId=c)
+            t1 = clock()
+            torques = model_step(names, [s[0] for s in states], [s[1] for s in states], dt)
+            t2 = clock()
+            pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL, forces=torques,
+                                         physicsClientId=c)
+            t3 = clock()
+            pb.stepSimulation(physicsClientId=c)
+            t4 = clock()
+            b = bins.setdefault('contact' if touching else 'free', [0, 0.0, 0.0, 0.0])
+            b[0] += 1
+            b[1] += t4 - t3
+            b[2] += t2 - t1
+            b[3] += (t1 - t0) + (t3 - t2)
+    finally:
+        world.close()
+    out = {}
+    for key, (n, physics, model, io) in bins.items():
+        total = physics + model + io
+        out[key] = dict(steps=n, us_per_step=round(1e6 * total / n, 1),
+                        physics_us=round(1e6 * physics / n, 1),
+                        model_us=round(1e6 * model / n, 1), io_us=round(1e6 * io / n, 1),
+                        rtf=round(n * dt / total, 1))
+    return out
+
+
+def _settings():
+    """Named World settings of the RTF table: the current default first."""
+    from amph_sim.tendon import HandParams
+    fast = dict(solver_iterations=10, hinge_friction=False, hand_params=HandParams(pid_divider=2))
+    return {
+        'default': {},
+        'all_50_iterations': dict(solver_residual=1e-7),
+        'iterations_20': dict(solver_iterations=20),
+        'iterations_10': dict(solver_iterations=10),
+        'no_hinge_friction': dict(hinge_friction=False),
+        'no_rolling_friction': dict(rolling_friction=0.0),
+        'contact_threshold_2mm': dict(contact_threshold=0.002),
+        'pids_120hz': dict(hand_params=HandParams(pid_divider=2)),
+        'fast': fast,
+        'fastest': dict(fast, rolling_friction=0.0, contact_threshold=0.002),
+    }
+
+
+SETTINGS = ('default', 'all_50_iterations', 'iterations_20', 'iterations_10',
+            'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'pids_120hz',
+            'fast', 'fastest')
+
+
+def rtf_section():
+    """Measure the RTF of every named setting and the per-step breakdown; print a table.
+
+    Each setting runs the same mug routine (real_time_factor) in this process, one after
+    the other, so they share the machine's load; wall-clock and thread-CPU figures both.
+    """
+    settings = _settings()
+    rows = {}
+    print('real-time factor, mug cylindrical grasp (240 Hz, tendons, headless, 1 core; '
+          'goal >= 20x); [plain pybullet replaying the same torques]')
+    print(f'  {"setting":24s} {"wall":>6s} {"[bare]":>7s} {"cpu":>6s} {"[bare]":>7s}')
+    for name in SETTINGS:
+        wall, bare = real_time_factor(**settings[name])
+        cpu, cpu_bare = real_time_factor(clock=time.thread_time, **settings[name])
+        rows[name] = dict(rtf_wall=round(wall, 2), bare_wall=round(bare, 2),
+                          rtf_cpu=round(cpu, 2), bare_cpu=round(cpu_bare, 2))
+        print(f'  {name:24s} {wall:5.1f}x {bare:6.1f}x {cpu:5.1f}x {cpu_bare:6.1f}x', flush=True)
+    breakdown = {}
+    for label, obj in (('mug', '025_mug'), ('no_object', None)):
+        for bin_name, b in step_breakdown(obj=obj).items():
+            breakdown[f'{label}_{bin_name}'] = b
+    print('per-step time (thread CPU, default settings): physics = pb.stepSimulation, '
+          'model = tendons/motors/PIDs, io = joint states + torques')
+    for key, b in breakdown.items():
+        print(f'  {key:18s} {b["steps"]:5d} steps {b["us_per_step"]:6.0f} us = physics '
+              f'{b["physics_us"]:.0f} + model {b["model_us"]:.0f} + io {b["io_us"]:.0f}   '
+              f'({b["rtf"]:.1f}x)')
+    default = rows['default']
+    return dict(default=default, settings=rows, step_breakdown=breakdown,
+                real_time_factor=default['rtf_wall'],
+                baseline_bare_pybullet_rtf=default['bare_wall'])
+
+
+def settings_grasps(names, trials):
+    """Grasp trials of every paper pair under each named setting (fresh world per object)."""
+    from amph_control.postures import load_postures
+    from amph_sim.objects import OBJECTS
+    from amph_sim.trial import run_trial
+    from amph_sim.world import World
+    settings, table, out = _settings(), load_postures(), {}
+    for name in names:
+        held = {}
+        for obj, spec in OBJECTS.items():
+            world = World(**settings[name])
+            try:
+                held[obj] = sum(run_trial(world, obj, spec.grasp, seed, table)['held']
+                                for seed in range(trials))
+            finally:
+                world.close()
+        out[name] = held
+        print(f'  grasps with {name}: ' + ', '.join(f'{o} {h}/{trials}'
+                                                    for o, h in held.items()), flush=True)
+    return out
 
 
 def camera_fps(sizes=((80, 60), (320, 240)), frames=60):
@@ -165,6 +298,12 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--trials', type=int, default=20)
     parser.add_argument('--quick', action='store_true', help='2 trials per pair')
+    parser.add_argument('--rtf-only', action='store_true',
+                        help='only the real-time factor part (out/bench/bench_sim_rtf.json)')
+    parser.add_argument('--settings-grasps', nargs='+', metavar='NAME',
+                        choices=sorted(SETTINGS),
+                        help='also run the grasp trials of every paper pair (a fresh world '
+                        'per object, as grasp_trial does) with these named settings')
     parser.add_argument('--docs', action='store_true',
                         help='also write docs/img/sim_grasps.png and docs/img/sim_dataset.png')
     args = parser.parse_args()
@@ -174,17 +313,15 @@ def main():
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
     machine_info = machine()
     print(f'machine: {machine_info}')
-    from amph_sim.tendon import HandParams
-    before, before_bare = real_time_factor(solver_residual=1e-7)
-    print(f'real-time factor, previous solver setting (all 50 iterations every step): '
-          f'{before:.1f}x   [plain pybullet, same motion: {before_bare:.1f}x]')
-    tendon, bare = real_time_factor()
-    print(f'real-time factor (240 Hz, hand + tendons + mug, headless, 1 core): {tendon:.1f}x'
-          f'   [plain pybullet, same motion: {bare:.1f}x]   goal >= 20x')
-    fast, fast_bare = real_time_factor(solver_iterations=10, hinge_friction=False,
-                                       hand_params=HandParams(pid_divider=2))
-    print(f'  fast settings (10 solver iterations, no hinge friction, PIDs at 120 Hz; the dice '
-          f'pinch drops without hinge friction): {fast:.1f}x   [plain pybullet: {fast_bare:.1f}x]')
+    rtf = rtf_section()
+    tendon, bare = rtf['default']['rtf_wall'], rtf['default']['bare_wall']
+    if args.rtf_only or args.settings_grasps:
+        result = dict(machine=machine_info, rtf_goal=20, **rtf)
+        if args.settings_grasps:
+            result['settings_grasps'] = settings_grasps(args.settings_grasps, trials)
+        machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)
+        write_json(result, os.path.join(TOP, 'out', 'bench', 'bench_sim_rtf.json'))
+        return
     fps = camera_fps()
     for size, value in fps.items():
         print(f'palm camera {size}: {value:.0f} fps (TinyRenderer, CPU)')
@@ -198,10 +335,7 @@ def main():
     machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)
     result = dict(machine=machine_info, real_time_factor=round(tendon, 2),
                   baseline_bare_pybullet_rtf=round(bare, 2), rtf_goal=20,
-                  real_time_factor_previous_settings=round(before, 2),
-                  baseline_bare_pybullet_rtf_previous_settings=round(before_bare, 2),
-                  real_time_factor_fast_settings=round(fast, 2),
-                  baseline_bare_pybullet_rtf_fast_settings=round(fast_bare, 2),
+                  rtf_settings=rtf['settings'], step_breakdown=rtf['step_breakdown'],
                   camera_fps={k: round(v, 1) for k, v in fps.items()},
                   grasp_trials_per_pair=trials, grasp_success=rows, success_goal=0.9,
                   montage=picture)

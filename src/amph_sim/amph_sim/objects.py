@@ -17,6 +17,7 @@ import json
 import os
 
 CACHE_VERSION = 3              # bump when the meshes or the V-HACD parameters change
+ROLLING_FRICTION = 1e-4        # m, every object's rolling friction (its URDF's contact)
 
 
 @dataclass(frozen=True)
@@ -277,7 +278,8 @@ def _write_urdf(folder, spec, meta, collision_mesh):
                       f'"{mesh}"/></geometry></collision>\n')
     text = (f'<?xml version="1.0"?>\n<robot name="{spec.name}">\n  <link name="base">\n'
             f'    <contact><lateral_friction value="0.9"/>'
-            f'<rolling_friction value="0.0001"/><spinning_friction value="0.001"/>'
+            f'<rolling_friction value="{ROLLING_FRICTION:g}"/>'
+            f'<spinning_friction value="0.001"/>'
             f'</contact>\n'
             f'    <inertial><origin xyz="{com}"/><mass value="{spec.mass}"/>'
             f'<inertia ixx="{i[0][0]:.6g}" ixy="0" ixz="0" '

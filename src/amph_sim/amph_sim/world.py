@@ -30,6 +30,10 @@ GRASP_GAP = 0.006
 STAND_SIZE = 0.012
 FINGER_FRICTION = 1.2
 CAMERA_FOV = 75.0
+#: Rolling friction of the fingers (and the objects: objects.ROLLING_FRICTION), m.
+ROLLING_FRICTION = 1e-4
+#: Bullet's contactBreakingThreshold (its default; process-wide, see World).
+CONTACT_THRESHOLD = 0.02
 
 
 def _matrix_to_quaternion(cols):
@@ -99,14 +103,21 @@ class World:
     """One PyBullet client with the hand, the stand and at most one object."""
 
     def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
-                 solver_iterations=50, hinge_friction=True, solver_residual=1e-3):
+                 solver_iterations=50, hinge_friction=True, solver_residual=1e-3,
+                 rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD):
         """Connect pybullet and build the scene.
 
-        solver_iterations, solver_residual and hinge_friction trade fidelity for speed:
-        the grasps were measured with the defaults (up to 50 iterations, stopping early
-        once an iteration changes no velocity by more than 1 mm/s; hinge friction as
-        velocity motors, which cost a third to a half of the step time with an object in
-        the hand; without it the dice pinch drops). See bench/bench_sim.py.
+        solver_iterations, solver_residual, hinge_friction, rolling_friction and
+        contact_threshold trade fidelity for speed: the grasps were measured with the
+        defaults (up to 50 iterations, stopping early once an iteration's residual is
+        below solver_residual; hinge friction as velocity motors; rolling friction
+        ROLLING_FRICTION on the fingers and the object, 0 drops its two solver rows per
+        contact; contact_threshold is Bullet's contactBreakingThreshold, 0.02: the margin
+        of every bounding box and the scale of how far apart contact points are made and
+        kept before bodies touch, 0.002 makes them only at touching). The grasp outcomes
+        are chaotic in these settings: bench/bench_sim.py measures what each one buys and
+        costs. contact_threshold is process-wide in Bullet (gContactBreakingThreshold):
+        every World sets it, so the latest World's value holds for all of a process.
         """
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
@@ -116,7 +127,9 @@ class World:
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations),
                                      solverResidualThreshold=float(solver_residual),
+                                     contactBreakingThreshold=float(contact_threshold),
                                      physicsClientId=c)
+        self.rolling_friction = float(rolling_friction)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.001),
                                          rgbaColor=(0.55, 0.5, 0.45, 1), physicsClientId=c)
@@ -153,7 +166,7 @@ class World:
                                      physicsClientId=c)
         for i in list(self.link_index.values()) + [-1]:
             pb.changeDynamics(self.hand, i, lateralFriction=FINGER_FRICTION,
-                              spinningFriction=0.003, rollingFriction=0.0001,
+                              spinningFriction=0.003, rollingFriction=self.rolling_friction,
                               jointDamping=0.0, physicsClientId=c)
             # The hand never reaches the floor (it hangs 45 cm up and only lifts); the
             # infinite plane would otherwise be a collision pair of every link each step.
@@ -262,6 +275,9 @@ class World:
         urdf = paths['urdf'] if self.collision else paths['visual_urdf']
         self.object = pb.loadURDF(urdf, (0, 5, 1), flags=pb.URDF_USE_INERTIA_FROM_FILE,
                                   physicsClientId=self.client)
+        if self.rolling_friction != objects.ROLLING_FRICTION:
+            pb.changeDynamics(self.object, -1, rollingFriction=self.rolling_friction,
+                              physicsClientId=self.client)
         self.object_name = spec.name
         self._object_meta = paths['meta']
         footprint = min(paths['meta']['extents'][:2])
