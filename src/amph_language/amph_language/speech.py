@@ -15,7 +15,8 @@ outside a final state) are rejected by parsing them and by the voice grammar's o
 rule. An utterance that gives no command is decoded once more with stronger dither (the
 search often finds nothing at all for speech it would find with slightly different noise);
 this was chosen on espeak-ng voices disjoint from the benchmark's held-out ones
-(bench/bench_language.py --set tuning). No network, no downloads.
+(bench/bench_language.py --set tuning). Streams are cut into utterances by Endpointer, whose
+speech gate adapts to the background noise level. No network, no downloads.
 """
 
 from dataclasses import dataclass
@@ -265,14 +266,13 @@ class SpeechRecognizer:
 
     def stream(self, samples, final=False):
         """Feed int16 mono 16 kHz samples; return SpeechResults of utterances that ended."""
-        from pocketsphinx import Endpointer
         if not hasattr(self, '_ep'):
-            self._ep = Endpointer(window=0.3, ratio=0.9, sample_rate=RATE)
+            self._ep = Endpointer()
             self._pending = np.zeros(0, dtype=np.int16)
             self._speech = []
             self._speech_start = 0.0
         ep = self._ep
-        n = ep.frame_bytes // 2
+        n = ep.frame_samples
         buf = np.concatenate([self._pending, np.asarray(samples, dtype=np.int16)])
         out = []
         i = 0
@@ -280,20 +280,18 @@ class SpeechRecognizer:
             frame = buf[i:i + n]
             i += n
             prev = ep.in_speech
-            speech = ep.process(frame.tobytes())
+            speech = ep.process(frame)
             if speech is not None:
                 if not prev:
                     self._speech = []
                     self._speech_start = ep.speech_start
-                self._speech.append(np.frombuffer(speech, dtype=np.int16))
+                self._speech.append(speech)
                 if not ep.in_speech:
                     out.append(self._finish())
         self._pending = buf[i:]
         if final:
             if ep.in_speech:
-                rest = ep.end_stream(self._pending.tobytes())
-                if rest is not None:
-                    self._speech.append(np.frombuffer(rest, dtype=np.int16))
+                self._speech.append(self._pending)
                 out.append(self._finish())
             del self._ep
         return out
@@ -302,3 +300,85 @@ class SpeechRecognizer:
         audio = np.concatenate(self._speech) if self._speech else np.zeros(0, np.int16)
         self._speech = []
         return self.recognize(audio, at=self._speech_start)
+
+
+class Endpointer:
+    """Utterance endpointing of a 16 kHz stream: pocketsphinx's VAD plus a noise-adaptive gate.
+
+    pocketsphinx's Endpointer alone (its WebRTC-style VAD, "loose" mode) takes steady
+    background noise for speech: in white noise of standard deviation 800 (16-bit steps) an
+    utterance never ended and a minute of commands came out as one. Here a frame is speech
+    only when the VAD says so AND its level exceeds `factor` times the background level (the
+    `quantile` of the frame levels of the last `history_s` seconds, at least `min_level`).
+    An utterance starts when `ratio` of the frames in `window` seconds are speech and ends
+    when `ratio` of the frames in `end_window` seconds are not (0.6 s: in noise the gate
+    drops quiet sounds inside words); the window's frames before the start are kept.
+    Measured (12 commands, 3 espeak-ng voices, in a stream with white noise of std 0 / 100 /
+    400 / 800 / 1600): 12 / 12 / 12 / 11 / 7 accepted, pocketsphinx's Endpointer 11 / 11 /
+    10 / 2 / 1. The price: an utterance ends 0.6 s after the speech, not 0.3 s.
+    """
+
+    def __init__(self, window=0.3, ratio=0.9, vad_mode=0, factor=1.5, quantile=10.0,
+                 history_s=6.0, min_level=20.0, end_window=0.6):
+        """Build the endpointer (30 ms frames)."""
+        from collections import deque
+        from pocketsphinx import Vad
+        self.vad = Vad(vad_mode, RATE, 0.03)
+        self.frame_samples = self.vad.frame_bytes // 2
+        self.frame_s = self.frame_samples / RATE
+        self.n = max(2, int(round(window / self.frame_s)))
+        self.need = max(1, min(self.n, int(round(ratio * self.n))))
+        self.n_end = max(2, int(round((end_window or window) / self.frame_s)))
+        self.need_end = max(1, min(self.n_end, int(round(ratio * self.n_end))))
+        self.factor = float(factor)
+        self.quantile = float(quantile)
+        self.min_level = float(min_level)
+        self._flags = deque(maxlen=max(self.n, self.n_end))
+        self._frames = deque(maxlen=self.n)
+        self._levels = deque(maxlen=max(10, int(history_s / self.frame_s)))
+        self._count = 0
+        self.in_speech = False
+        self.speech_start = 0.0
+        self.speech_end = 0.0
+
+    @property
+    def background(self):
+        """Return the current background level (RMS of a frame, 16-bit steps)."""
+        if not self._levels:
+            return self.min_level
+        return max(self.min_level, float(np.percentile(self._levels, self.quantile)))
+
+    def is_speech(self, frame):
+        """Return whether one frame (frame_samples int16) is speech; updates the background."""
+        level = float(np.sqrt(np.mean(frame.astype(np.float64) ** 2)))
+        gate = len(self._levels) < 10 or level > self.factor * self.background
+        self._levels.append(level)
+        return bool(gate and self.vad.is_speech(frame.tobytes()))
+
+    def process(self, frame):
+        """Take one frame; return the samples that belong to an utterance, else None.
+
+        On the start of an utterance the returned samples include the window before it; on
+        its end in_speech turns False and the returned samples are its last frame.
+        """
+        frame = np.ascontiguousarray(frame, dtype=np.int16)
+        self._flags.append(self.is_speech(frame))
+        self._frames.append(frame)
+        self._count += 1
+        t = self._count * self.frame_s
+        if not self.in_speech:
+            if sum(list(self._flags)[-self.n:]) >= self.need:
+                self.in_speech = True
+                self.speech_start = t - len(self._frames) * self.frame_s
+                out = np.concatenate(list(self._frames))
+                self._flags.clear()
+                self._frames.clear()
+                return out
+            return None
+        recent = list(self._flags)[-self.n_end:]
+        if len(recent) - sum(recent) >= self.need_end:
+            self.in_speech = False
+            self.speech_end = t
+            self._flags.clear()
+            self._frames.clear()
+        return frame

@@ -5,7 +5,8 @@ import pytest
 import soundfile
 
 from amph_language.nlu import Understander
-from amph_language.speech import AudioError, load_wav, RATE, SpeechRecognizer, to_mono_16k
+from amph_language.speech import (AudioError, Endpointer, load_wav, RATE,
+                                  SpeechRecognizer, to_mono_16k)
 from amph_language.synth import synthesise
 
 
@@ -137,3 +138,35 @@ def test_a_partial_path_is_decoded_again(monkeypatch):
     monkeypatch.setattr(rec, 'retry', [])
     monkeypatch.setattr(rec, '_decode', decoding(['hand perform a', 'hand stop']))
     assert not rec.recognize(audio).accepted and len(seen) == 1
+
+
+def test_stream_in_steady_noise_ends_every_utterance(rec):
+    # pocketsphinx's VAD alone takes steady white noise of std 800 for speech: the three
+    # commands came out as one utterance; the noise-adaptive gate must end each of them
+    rng = np.random.default_rng(3)
+    parts = [np.zeros(RATE, np.int16)]
+    for spoken in ['hand, open hand', 'hand, perform a pinch grasp', 'hand, close the fingers']:
+        parts += [synthesise(spoken, 'en-us', 160, pad_s=1.0), np.zeros(RATE, np.int16)]
+    clean = np.concatenate(parts)
+    noisy = np.clip(clean + rng.normal(0, 800, clean.size), -32768, 32767).astype(np.int16)
+    out = []
+    for i in range(0, noisy.size, 1600):
+        out.extend(rec.stream(noisy[i:i + 1600]))
+    out.extend(rec.stream(np.zeros(0, np.int16), final=True))
+    assert len(out) == 3 and all(r.audio_s < 4.0 for r in out), [r.audio_s for r in out]
+    assert sum(r.accepted for r in out) >= 2, [r.heard for r in out]
+
+
+def test_endpointer_background_follows_the_noise():
+    rng = np.random.default_rng(4)
+    ep = Endpointer()
+    frames = rng.normal(0, 800, ep.frame_samples * 200).astype(np.int16)
+    starts = 0
+    for k in range(200):
+        was = ep.in_speech
+        ep.process(frames[k * ep.frame_samples:(k + 1) * ep.frame_samples])
+        starts += ep.in_speech and not was
+    assert 700 < ep.background < 800 and not ep.in_speech and starts <= 1
+    # a louder burst over that background is speech again
+    tone = (3000 * np.sin(np.arange(ep.frame_samples) / 5.0)).astype(np.int16)
+    assert ep.is_speech(np.clip(tone + frames[:ep.frame_samples], -32768, 32767).astype(np.int16))
