@@ -3,7 +3,9 @@
     ros2 run amph_sim grasp_trial --object 025_mug --grasp cylindrical --trials 20 --json
 
 Each trial places the object at a randomised pose within reach (seeded by --seed + trial
-number), executes the grasp's posture from amph_control's table, lifts and shakes.
+number), executes the grasp's posture from amph_control's table, lifts and shakes. A
+handle (the pitcher's) is offered round the straight fingers, as after a wearer slid them
+through it for a hook (amph_sim.trial.offer_through_handle).
 """
 
 import argparse
