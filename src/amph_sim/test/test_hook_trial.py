@@ -81,6 +81,17 @@ def test_a_hook_holds_the_pitcher_and_straight_fingers_do_not(world, tmp_path):
     assert not result['held'] and result['moved_m'] > 0.03, result
 
 
+def test_the_live_simulator_path_offers_hooks_and_judges_the_hold(world):
+    # /sim/place_object -> trial.offer, the controller's hook, /sim/check_hold.
+    trial.offer(world, PITCHER, seed=5, randomize=True)
+    trial.execute_grasp(world, 'hook')
+    held, message = trial.check_hold(world)
+    assert held, message
+    trial.offer(world, PITCHER, seed=5, randomize=True)          # hand open: not held
+    held, message = trial.check_hold(world)
+    assert not held and message.startswith('dropped'), message
+
+
 def test_other_objects_are_offered_as_before(world):
     spec = trial.offer(world, '025_mug', seed=1)
     assert spec.name == '025_mug' and '025_mug' not in trial.HANDLES
