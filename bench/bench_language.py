@@ -126,6 +126,10 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
         outcome['result'] = 'fail_speech'
         outcome['wrong_action'] = False
         outcome['kind'] = miss_kind(heard.reason)
+        outcome['unaligned'] = unaligned_command(rec, nlu, heard)
+        if outcome['unaligned'] is not None:
+            outcome['unaligned'] = ('right' if tuple(outcome['unaligned']) == expected
+                                    else 'wrong')
         return outcome
     r = nlu.understand(heard.text)
     got = (r.action, r.grasp)
@@ -143,8 +147,19 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     return outcome
 
 
+def unaligned_command(rec, nlu, heard):
+    """Return the command (action, grasp) the alignment check rejected, else None."""
+    if not heard.reason.startswith('not aligned'):
+        return None
+    words = heard.heard.split()[len(rec.keyword.split()):]
+    r = nlu.understand(' '.join(words))
+    return [r.action, r.grasp] if r.action is not None else None
+
+
 def miss_kind(reason):
     """Classify why the recogniser passed nothing on (for the diagnosis)."""
+    if reason.startswith('not aligned'):
+        return 'not aligned'
     if reason.startswith('no keyword'):
         return 'no keyword'
     if reason.startswith('incomplete'):
@@ -317,7 +332,7 @@ def main(argv=None):
             r = nlu.understand(heard.text) if heard.accepted else None
             action = (r.action, r.grasp) if r and r.action else None
             oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
-                        'heard': heard.heard,
+                        'heard': heard.heard, 'unaligned': unaligned_command(rec, nlu, heard),
                         'accepted': heard.accepted, 'action': action,
                         'second': second_opinion(rec, second, nlu, audio, action)})
     oog_actions = [o for o in oog if o['action']]
@@ -348,6 +363,12 @@ def main(argv=None):
         'nlu_p95_ms': float(np.percentile(times, 95)),
         'speech_audio_s': audio_s, 'speech_decode_s': decode_s,
         'speech_x_real_time': audio_s / decode_s if decode_s else None,
+        # what the alignment check (SpeechRecognizer.aligns) turned away, same utterances
+        'unaligned_right_commands': sum(o.get('unaligned') == 'right' for r in rows
+                                        for o in r['utterances']),
+        'unaligned_wrong_commands': sum(o.get('unaligned') == 'wrong' for r in rows
+                                        for o in r['utterances']),
+        'unaligned_oog_actions': sum(o['unaligned'] is not None for o in oog),
     }
     print('-' * 80)
     print(f"trained   success {summary['trained_success_pct']:5.1f}%  "
@@ -365,6 +386,9 @@ def main(argv=None):
     for o in oog_actions:
         print(f"   out-of-grammar {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
               f"{o['heard']!r} -> {o['action']}")
+    print(f"alignment check turned away: {summary['unaligned_right_commands']} right and "
+          f"{summary['unaligned_wrong_commands']} wrong in-grammar commands, "
+          f"{summary['unaligned_oog_actions']} out-of-grammar actions")
     print(f"NLU parse+grounding median {summary['nlu_median_ms']:.3f} ms, p95 "
           f"{summary['nlu_p95_ms']:.3f} ms (paper {PAPER['nlu_runtime_s'] * 1e3:.0f} ms; "
           f"goal <= 1 ms)")

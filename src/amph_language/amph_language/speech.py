@@ -127,7 +127,7 @@ class SpeechRecognizer:
     """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
 
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
-                 garbage=None, bare=('stop',), retry=RETRY, **options):
+                 garbage=None, bare=('stop',), retry=RETRY, check_alignment=True, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -141,6 +141,8 @@ class SpeechRecognizer:
         compete with the commands, so that other speech is rejected (None = none).
         bare: the only words accepted as one-word commands by voice (default: "stop"; None
         = all verbs; see make_jsgf): other speech was often forced onto "open" or "release".
+        check_alignment: a command is only accepted when its words can be force-aligned to
+        the audio (see aligns); False skips the check.
         Further keyword arguments are pocketsphinx options (beam=1e-60, ...).
         """
         from amph_language.parser import CykParser
@@ -157,6 +159,9 @@ class SpeechRecognizer:
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
                               garbage=self.garbage, bare=bare)
         self.last_seg = []
+        self.last_cmn = None
+        self.aligner = (self._make_decoder(hmm, words, full_dict, search=False)
+                        if check_alignment else None)
         self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
                                           **options)
         self.retry = []
@@ -167,7 +172,7 @@ class SpeechRecognizer:
                                           **dict(options, **extra)) if extra else self.decoder)
             self.retry.append((dither, decoder))
 
-    def _make_decoder(self, hmm, words, full_dict, **options):
+    def _make_decoder(self, hmm, words, full_dict, search=True, **options):
         from pocketsphinx import Config, Decoder
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
             f.write(make_dictionary(words, full_dict))
@@ -177,8 +182,9 @@ class SpeechRecognizer:
                                      **options))
         finally:
             os.unlink(dict_file)
-        decoder.add_jsgf_string('command', self.jsgf)
-        decoder.activate_search('command')
+        if search:
+            decoder.add_jsgf_string('command', self.jsgf)
+            decoder.activate_search('command')
         return decoder
 
     def _decode(self, audio, decoder=None):
@@ -187,6 +193,7 @@ class SpeechRecognizer:
         d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
         hyp = d.hyp()
+        self.last_cmn = d.get_cmn(False)  # the cepstral mean the search ended with
         # (word, start frame, end frame) of the last decode, 100 frames a second
         self.last_seg = [(g.word, g.start_frame, g.end_frame) for g in (d.seg() or [])]
         return hyp.hypstr if hyp else ''
@@ -210,9 +217,15 @@ class SpeechRecognizer:
             return result
         for dither, decoder in [(self.dither, self.decoder)] + self.retry:
             result = SpeechResult(audio_s=audio.size / RATE)
-            self._interpret(self._decode(self._dithered(audio, dither), decoder), result, at)
+            heard = self._dithered(audio, dither)
+            self._interpret(self._decode(heard, decoder), result, at)
+            if result.accepted and self.aligner is not None and not self.aligns(
+                    heard, result.heard):
+                result.accepted, result.text = False, ''
+                result.reason = f'not aligned: {result.heard!r} does not fit the audio'
             result.decode_s = time.perf_counter() - t0
             if (result.accepted or not result.heard or result.reason.startswith('keyword')
+                    or result.reason.startswith('not aligned')
                     or (self.keyword and not result.keyword)):
                 break
         return result
@@ -259,6 +272,30 @@ class SpeechRecognizer:
         self._armed_until = None
         result.text = ' '.join(words)
         result.accepted = True
+
+    def aligns(self, audio, text):
+        """Return whether the words `text` can be force-aligned to the whole `audio`.
+
+        The grammar search always returns its best path, even when other speech was forced
+        onto the grammar; a forced alignment of that path with pocketsphinx's default beam
+        fails (it is pruned away) when the words do not fit the audio. On the tuning voices
+        this rejected "hand, pass me the salt" heard as "hand use the lateral grip" and
+        nothing else (bench_language.py --set tuning). Scores of such alignments are not
+        compared: each frame's scores are normalised by its best active senone, so they
+        differ between texts.
+        """
+        d = self.aligner
+        if self.last_cmn:
+            d.set_cmn(self.last_cmn)  # start from the cepstral mean the search ended with
+        try:
+            d.set_align_text(text)
+        except RuntimeError:
+            return False
+        d.start_utt()
+        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        return hyp is not None and hyp.hypstr.split() == text.split()
 
     def transcribe(self, audio):
         """Decode a whole recording: every speech segment, accepted commands in order."""

@@ -103,6 +103,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
     for heard, accepted in [('hand open', False), ('hand release', False), ('hand stop', True),
                             ('hand close hand', True)]:
         monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
+        monkeypatch.setattr(rec, 'aligner', None)  # no alignment check of made-up paths
         result = rec.recognize(audio)
         assert result.accepted is accepted, (heard, result)
         if not accepted:
@@ -110,7 +111,8 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
 
 
 def test_a_partial_path_is_decoded_again(monkeypatch):
-    rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0}, {'topn': 8}))
+    rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0}, {'topn': 8}),
+                           check_alignment=False)
     assert len(rec.retry) == 2 and rec.retry[0] == (60.0, rec.decoder)
     assert rec.retry[1][1] is not rec.decoder and rec.retry[1][1].config['topn'] == 8
     audio = synthesise('hand, perform a pinch grasp', 'en-us', 160)
@@ -170,3 +172,16 @@ def test_endpointer_background_follows_the_noise():
     # a louder burst over that background is speech again
     tone = (3000 * np.sin(np.arange(ep.frame_samples) / 5.0)).astype(np.int16)
     assert ep.is_speech(np.clip(tone + frames[:ep.frame_samples], -32768, 32767).astype(np.int16))
+
+
+def test_a_path_that_does_not_fit_the_audio_is_not_acted_on(rec, monkeypatch):
+    audio = synthesise('hand, perform a spherical grasp', 'en-us', 160)
+    assert rec.recognize(audio).accepted
+    assert rec.aligns(rec._dithered(audio, rec.dither), 'hand perform a spherical grasp')
+    # the search forced other words onto the grammar: the forced alignment fails (a coarse
+    # check: close rivals such as 'hand do a hook grasp' do align to this audio)
+    for heard in ['hand open hand', 'hand power down the hand', 'hand no a pinch grasp']:
+        monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
+        result = rec.recognize(audio)
+        assert not result.accepted and result.text == '', (heard, result)
+        assert result.reason.startswith('not aligned'), result.reason
