@@ -3,7 +3,8 @@
 Runs amph_sim's demo tool as `make demo` does (its own process, all the system's nodes as
 processes) and checks that its report tells a real story: the objects were placed and
 grasped by the simulated hand with the classifier's grasp, a correction was spoken only
-when the executed grasp was not the wanted one, was heard and understood as the wanted
+when the executed grasp was not the wanted one (a wrong object the hand then got right is
+passed over for the wearer's preference), was heard and understood as the wanted
 grasp and executed, the trainer published a new model, the classifier swapped to it, the
 next close used it, and the report says truthfully whether it now picks the wanted grasp.
 """
@@ -46,15 +47,21 @@ def test_reduced_demo_session_reports_a_real_session(tmp_path):
         assert any(t == 'EMG: spread -> hand open' for t in mine), mine
 
     a = report['adaptation']
-    # The wearer corrects a grasp that was wrong, or (all right) teaches a preference that
-    # differs from the paper's grasp: a correction that corrects nothing is never spoken.
+    # The wearer corrects a grasp that was wrong, or (all right, or the hand already did the
+    # wanted grasp on every new pose) teaches a preference that differs from the paper's
+    # grasp: a correction that corrects nothing is never spoken.
     wrong = [r['object'] for r in rows[:len(OBJECTS)] if r['executed'] != r['desired']]
-    assert a['object'] in wrong or (not wrong and a['wanted'] != rows[OBJECTS.index(
-        a['object'])]['desired']), (a, rows)
+    assert all(p['object'] in wrong for p in a['passed_over']), a
+    if wrong and not a['passed_over']:
+        assert a['object'] in wrong, (a, rows)
+    else:
+        assert a['wanted'] != rows[OBJECTS.index(a['object'])]['desired'], (a, rows)
     spoken = [t for s, t in events if s == 'speech' and t.startswith('spoken')]
     assert len(spoken) == len(a['corrections']) >= 1, (spoken, a)
     assert all(c['executed'] != a['wanted'] for c in a['corrections']), a
-    assert sum(t.endswith('nothing to correct') for s, t in events
+    start = max(i for i, (s, t) in enumerate(events)
+                if s == a['object'] and t.startswith('corrections on'))
+    assert sum(t.endswith('nothing to correct') for s, t in events[start:]
                if s == a['object']) == 1 - len(a['corrections']), events
     assert a['wanted'] in a['correction'].split(), a            # what the recogniser heard
     assert any(s == 'nlu' and f'grasp={a["wanted"]}' in t for s, t in events)

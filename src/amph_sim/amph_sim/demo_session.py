@@ -13,10 +13,11 @@
    default and a fist or spread segment when the script says so.
 3. For each object: place it; EMG fist closes; the classifier's grasp is executed; the
    simulator judges whether the object is held (stand removed); EMG spread opens.
-4. Corrections: the object the first model grasped wrongly (the banana first), or, when
-   it got all of them right, the wearer's own preference (--prefer, default: the banana
-   held in a pinch rather than the classifier's grasp), is met again on --corrections new
-   poses. Each time the hand closes with the classifier's grasp; only when that is not the
+4. Corrections: the object the first model grasped wrongly (the banana first) is met again
+   on --corrections new poses; when it got all of them right, or the hand did the wanted
+   grasp on every new pose anyway, the wearer's own preference (--prefer, default: the
+   banana held in a pinch rather than the classifier's grasp) is taught the same way.
+   Each time the hand closes with the classifier's grasp; only when that is not the
    wanted one does the wearer speak a correction synthesised by espeak-ng ("hand, no,
    perform a pinch grasp"), which the speech node hears, the NLU node understands, the
    controller executes and the collector uses to label the pre-grasp image. The trainer
@@ -418,40 +419,31 @@ def open_hand(drv, timeline, name):
     timeline.log(name, 'EMG: spread -> hand open')
 
 
-def session(drv, timeline, out_dir, seed, corrections=5, objects=OBJECTS,
-            preference=('011_banana', 'pinch')):
-    """Run the scripted session; return the summary rows and the adaptation outcome."""
-    from amph_sim.trial import SETTLE_S    # judged as long after 'holding' as in a trial
-    rows = []
-    drv.wait_for(lambda: drv.model_version, 60.0, 'the first grasp model on /grasp/model')
-    timeline.log('trainer', f'model {drv.model_version} published; classifier loads it')
-    drv.wait_for(lambda: drv.status is not None, 30.0, 'the hand controller')
-    for k, name in enumerate(objects):
-        drv.place(name, seed + k)
-        timeline.log(name, 'placed in front of the palm')
-        pred, status = close_and_judge(drv, timeline, name, PAPER_GRASPS[name])
-        time.sleep(SETTLE_S)
-        held, why = drv.check_hold()
-        timeline.log(name, f'{"HELD" if held else "DROPPED"} ({why})')
-        snap = drv.snapshot(os.path.join(out_dir, f'{k}_{name}.png'))
-        rows.append({'object': name, 'desired': PAPER_GRASPS[name], 'predicted': pred.grasp,
-                     'executed': status.active_grasp, 'held': held,
-                     'model': pred.model_version, 'snapshot': snap})
-        open_hand(drv, timeline, name)
+def correction_targets(rows, preference):
+    """Return the (object, wanted grasp, why) the wearer corrects, in the order tried.
 
-    # Correct by voice the first object whose grasp was not the wearer's (the new object,
-    # the banana, first); when every grasp was right, the wearer teaches a preference.
+    First the object whose executed grasp was not the paper's (the new object first), then
+    the wearer's own preference (object, grasp), unless that is the same target.
+    """
     wrong = [r['object'] for r in rows if r['executed'] != r['desired']]
-    pref_name, pref_grasp = preference
+    targets = []
     if wrong:
         name = NEW_OBJECT if NEW_OBJECT in wrong else wrong[0]
-        want, why = PAPER_GRASPS[name], f'its grasp was wrong; the wearer wants ' \
-            f'{PAPER_GRASPS[name]}'
-    else:
-        name, want = pref_name, pref_grasp
-        why = f'every grasp was right; the wearer prefers {want} for it'
-    timeline.log(name, f'corrections on {corrections} new poses ({why})')
-    before = drv.model_version
+        targets.append((name, PAPER_GRASPS[name],
+                        f'its grasp was wrong; the wearer wants {PAPER_GRASPS[name]}'))
+    pref_name, pref_grasp = preference
+    if (pref_name, pref_grasp) not in [t[:2] for t in targets]:
+        why = (f'the wearer prefers {pref_grasp} for it' if targets else
+               f'every grasp was right; the wearer prefers {pref_grasp} for it')
+        targets.append((pref_name, pref_grasp, why))
+    return targets
+
+
+def correct_on_new_poses(drv, timeline, name, want, seed, corrections):
+    """Meet `name` on new poses; speak a correction wherever the grasp is not `want`.
+
+    Returns the first prediction, the spoken corrections and the last NLU result.
+    """
     first, spoken, result = None, [], None
     for k in range(corrections):
         # The wearer meets the object again (another pose) and corrects the grasp if needed.
@@ -481,10 +473,49 @@ def session(drv, timeline, out_dir, seed, corrections=5, objects=OBJECTS,
         spoken.append({'pose_seed': seed + 200 + k, 'executed': status.active_grasp,
                        'heard': result.text})
         open_hand(drv, timeline, name)
+    return first, spoken, result
+
+
+def session(drv, timeline, out_dir, seed, corrections=5, objects=OBJECTS,
+            preference=('011_banana', 'pinch')):
+    """Run the scripted session; return the summary rows and the adaptation outcome."""
+    from amph_sim.trial import SETTLE_S    # judged as long after 'holding' as in a trial
+    rows = []
+    drv.wait_for(lambda: drv.model_version, 60.0, 'the first grasp model on /grasp/model')
+    timeline.log('trainer', f'model {drv.model_version} published; classifier loads it')
+    drv.wait_for(lambda: drv.status is not None, 30.0, 'the hand controller')
+    for k, name in enumerate(objects):
+        drv.place(name, seed + k)
+        timeline.log(name, 'placed in front of the palm')
+        pred, status = close_and_judge(drv, timeline, name, PAPER_GRASPS[name])
+        time.sleep(SETTLE_S)
+        held, why = drv.check_hold()
+        timeline.log(name, f'{"HELD" if held else "DROPPED"} ({why})')
+        snap = drv.snapshot(os.path.join(out_dir, f'{k}_{name}.png'))
+        rows.append({'object': name, 'desired': PAPER_GRASPS[name], 'predicted': pred.grasp,
+                     'executed': status.active_grasp, 'held': held,
+                     'model': pred.model_version, 'snapshot': snap})
+        open_hand(drv, timeline, name)
+
+    # Correct by voice the first object whose grasp was not the wearer's (the new object,
+    # the banana, first); when every grasp was right, or the hand already did the wanted
+    # grasp on every new pose (a low-confidence prediction falls back on the last grasp,
+    # which can be the wanted one), the wearer teaches a preference.
+    passed_over, spoken = [], []
+    for name, want, why in correction_targets(rows, preference):
+        timeline.log(name, f'corrections on {corrections} new poses ({why})')
+        before = drv.model_version
+        first, spoken, result = correct_on_new_poses(drv, timeline, name, want,
+                                                     seed, corrections)
+        if spoken:
+            break
+        passed_over.append({'object': name, 'wanted': want, 'reason': why})
+        timeline.log(name, f'the hand did {want} on every new pose: nothing was corrected')
     adaptation = {'object': name, 'wanted': want, 'reason': why,
                   'before': {'model': first.model_version, 'grasp': first.grasp},
                   'corrections': spoken, 'correction': result.text if result else '',
-                  'retrained': False, 'uses_new_model': False}
+                  'retrained': False, 'uses_new_model': False,
+                  'passed_over': passed_over[:-1] if not spoken else passed_over}
     if not spoken:
         timeline.log(name, 'no correction was needed: the model is not retrained')
         adaptation['after'] = dict(adaptation['before'])
