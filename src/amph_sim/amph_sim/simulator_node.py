@@ -80,8 +80,10 @@ class SimulatorNode(Node):
 
         self.rate = float(param('physics_rate_hz', 240.0, 'physics steps per simulated second'))
         gui = bool(param('gui', False, 'open the PyBullet GUI instead of running headless'))
-        self.width = int(param('camera_width', 320, 'palm camera image width (px)'))
-        self.height = int(param('camera_height', 240, 'palm camera image height (px)'))
+        # 160x120 is what render_dataset renders the training images at; 320x240 costs four
+        # times the CPU (23 vs 6 ms a frame here) and starved the physics on a busy machine.
+        self.width = int(param('camera_width', 160, 'palm camera image width (px)'))
+        self.height = int(param('camera_height', 120, 'palm camera image height (px)'))
         fps = float(param('camera_fps', 30.0, 'palm camera frames per second (0: off)'))
         state_hz = float(param('state_rate_hz', 50.0,
                                'rate of /hand/motor_states and /joint_states'))
@@ -140,6 +142,10 @@ class SimulatorNode(Node):
         if fps > 0:
             self.create_timer(1.0 / fps, self._publish_image)
         self.frames = 0
+        self.frames_skipped = 0
+        self._behind = self._skipped_last = False
+        # more physics steps due at one physics tick than this: behind (render none now)
+        self._frame_steps = max(2, int(2 * self.rate / 120.0))
         if initial:
             ok, text = self.place(initial, False, 0)
             if not ok:
@@ -232,6 +238,8 @@ class SimulatorNode(Node):
             steps = int(0.1 * self.rate)
         if steps > 0:
             self.world.step(steps)
+        # physics first: a frame is rendered only while the physics keeps up with the clock
+        self._behind = steps > self._frame_steps
 
     def _publish_object(self):
         self.pub_object.publish(String(data=self.world.object_name))
@@ -252,6 +260,13 @@ class SimulatorNode(Node):
     def _publish_image(self):
         if self.pub_image.get_subscription_count() == 0:
             return                      # nobody is looking: do not render
+        if self._behind and not self._skipped_last:   # the physics fell behind: it goes
+            self.frames_skipped += 1                   # first, but never two frames in a row
+            self._skipped_last = True
+            self._warn('behind', f'physics behind real time: {self.frames_skipped} camera '
+                       'frame(s) skipped so far', period=10.0)
+            return
+        self._skipped_last = False
         eye, rot = self.world.camera_pose()
         target = self.world.object_position()
         if target is not None and max(abs(v) for v in self.world.model.setpoints.values()) \

@@ -224,3 +224,32 @@ def test_check_hold_judges_the_live_hand(ros):
     # a grasp trial judges: lifted and shaken).
     assert not res.success and res.message.startswith('dropped') and 'shaken' in res.message
     assert math.dist(sim.world.hand_position, start) < 1e-3, 'the hand is lowered back'
+
+
+def test_camera_frames_give_way_to_physics_that_fell_behind():
+    context = Context()
+    rclpy.init(context=context)
+    sim = SimulatorNode(context=context, parameter_overrides=[
+        Parameter('camera_width', value=80), Parameter('camera_height', value=60),
+        Parameter('camera_fps', value=0.0)])          # frames only when the test asks
+    viewer = Node('viewer', context=context)
+    viewer.create_subscription(Image, '/camera/image_raw', lambda m: None,
+                               qos_profile_sensor_data)
+    try:
+        assert wait_for(lambda: sim.pub_image.get_subscription_count() > 0)
+        sim._start_wall -= 0.1                    # 24 physics steps due at once: behind
+        sim._on_physics()
+        assert sim._behind
+        sim._publish_image()
+        assert (sim.frames, sim.frames_skipped) == (0, 1)
+        sim._publish_image()                      # never two frames skipped in a row
+        assert (sim.frames, sim.frames_skipped) == (1, 1)
+        sim._resync()
+        sim._on_physics()                         # on time again: every frame rendered
+        assert not sim._behind
+        sim._publish_image()
+        assert (sim.frames, sim.frames_skipped) == (2, 1)
+    finally:
+        viewer.destroy_node()
+        sim.destroy_node()
+        rclpy.shutdown(context=context)
