@@ -127,20 +127,25 @@ def _settings():
     return {
         'default': {},
         'all_50_iterations': dict(solver_residual=1e-7),
+        'residual_1e-3': dict(solver_residual=1e-3),
+        'residual_1e-2': dict(solver_residual=1e-2),
+        'residual_1e-1': dict(solver_residual=1e-1),
         'iterations_20': dict(solver_iterations=20),
         'iterations_10': dict(solver_iterations=10),
         'no_hinge_friction': dict(hinge_friction=False),
         'no_rolling_friction': dict(rolling_friction=0.0),
         'contact_threshold_2mm': dict(contact_threshold=0.002),
+        'no_rolling_2mm': dict(rolling_friction=0.0, contact_threshold=0.002),
         'pids_120hz': dict(hand_params=HandParams(pid_divider=2)),
         'fast': fast,
         'fastest': dict(fast, rolling_friction=0.0, contact_threshold=0.002),
     }
 
 
-SETTINGS = ('default', 'all_50_iterations', 'iterations_20', 'iterations_10',
-            'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'pids_120hz',
-            'fast', 'fastest')
+SETTINGS = ('default', 'all_50_iterations', 'residual_1e-3', 'residual_1e-2', 'residual_1e-1',
+            'iterations_20', 'iterations_10',
+            'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'no_rolling_2mm',
+            'pids_120hz', 'fast', 'fastest')
 
 
 def rtf_section():
