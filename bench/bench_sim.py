@@ -8,6 +8,7 @@ run: the same scene stepped by bare pybullet, without the tendon/motor model.
 """
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -17,6 +18,32 @@ TOP = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(TOP, 'src', 'amph_sim'))
 
 from benchlib import machine, write_json  # noqa: E402
+
+
+@contextlib.contextmanager
+def _decomposition(vhacd_mug=False):
+    """Collide the mug as V-HACD's 25 parts (vhacd_mug) instead of objects.py's 16."""
+    from amph_sim import objects
+    saved = objects.HAND_MADE_PARTS.pop('025_mug') if vhacd_mug else None
+    try:
+        yield
+    finally:
+        if saved is not None:
+            objects.HAND_MADE_PARTS['025_mug'] = saved
+
+
+def _world(**options):
+    """Return a World with `options` (vhacd_mug: see _decomposition)."""
+    from amph_sim.world import World
+    vhacd_mug = options.pop('vhacd_mug', False)
+    world = World(**options)
+    world.vhacd_mug = vhacd_mug
+    return world
+
+
+def _place(world, name, **kwargs):
+    with _decomposition(getattr(world, 'vhacd_mug', False)):
+        return world.place_object(name, **kwargs)
 
 
 def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, **world_options):
@@ -33,14 +60,13 @@ def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, **
     import pybullet as pb
 
     from amph_control.postures import load_postures, MOTOR_NAMES
-    from amph_sim.world import World
     steps = int(seconds * 240)
     recorded = []
     rates = []
     for replay in (False, True):
-        world = World(hand_params=hand_params, **world_options)
+        world = _world(hand_params=hand_params, **world_options)
         try:
-            world.place_object('025_mug')
+            _place(world, '025_mug')
             world.step(10)
             world.set_setpoints(dict(zip(MOTOR_NAMES,
                                          load_postures()['cylindrical'].targets)))
@@ -79,13 +105,12 @@ def step_breakdown(seconds=4.0, obj='025_mug', grasp='cylindrical', **world_opti
     import pybullet as pb
 
     from amph_control.postures import load_postures, MOTOR_NAMES
-    from amph_sim.world import World
     clock = time.thread_time
-    world = World(**world_options)
+    world = _world(**world_options)
     bins = {}
     try:
         if obj:
-            world.place_object(obj)
+            _place(world, obj)
         world.step(10)
         world.set_setpoints(dict(zip(MOTOR_NAMES, load_postures()[grasp].targets)))
         hand, indices, c, dt = world.hand, world._indices, world.client, world.timestep
@@ -126,6 +151,7 @@ def _settings():
     fast = dict(solver_iterations=10, hinge_friction=False, hand_params=HandParams(pid_divider=2))
     return {
         'default': {},
+        'mug_vhacd': dict(vhacd_mug=True),
         'all_50_iterations': dict(solver_residual=1e-7),
         'residual_1e-3': dict(solver_residual=1e-3),
         'residual_1e-2': dict(solver_residual=1e-2),
@@ -142,8 +168,8 @@ def _settings():
     }
 
 
-SETTINGS = ('default', 'all_50_iterations', 'residual_1e-3', 'residual_1e-2', 'residual_1e-1',
-            'iterations_20', 'iterations_10',
+SETTINGS = ('default', 'mug_vhacd', 'all_50_iterations', 'residual_1e-3', 'residual_1e-2',
+            'residual_1e-1', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'no_rolling_2mm',
             'pids_120hz', 'fast', 'fastest')
 
@@ -181,20 +207,25 @@ def rtf_section():
                 baseline_bare_pybullet_rtf=default['bare_wall'])
 
 
-def settings_grasps(names, trials):
-    """Grasp trials of every paper pair under each named setting (fresh world per object)."""
+def settings_grasps(names, trials, first_seed=0, only=None):
+    """Grasp trials of every paper pair under each named setting (fresh world per object).
+
+    Seeds first_seed .. first_seed + trials - 1; only: a list of object names (default all).
+    """
     from amph_control.postures import load_postures
     from amph_sim.objects import OBJECTS
     from amph_sim.trial import run_trial
-    from amph_sim.world import World
     settings, table, out = _settings(), load_postures(), {}
     for name in names:
         held = {}
         for obj, spec in OBJECTS.items():
-            world = World(**settings[name])
+            if only and obj not in only:
+                continue
+            world = _world(**settings[name])
             try:
-                held[obj] = sum(run_trial(world, obj, spec.grasp, seed, table)['held']
-                                for seed in range(trials))
+                with _decomposition(world.vhacd_mug):
+                    held[obj] = sum(run_trial(world, obj, spec.grasp, seed, table)['held']
+                                    for seed in range(first_seed, first_seed + trials))
             finally:
                 world.close()
         out[name] = held
@@ -309,6 +340,12 @@ def main():
                         choices=sorted(SETTINGS),
                         help='also run the grasp trials of every paper pair (a fresh world '
                         'per object, as grasp_trial does) with these named settings')
+    parser.add_argument('--first-seed', type=int, default=0,
+                        help='--settings-grasps: seeds FIRST .. FIRST + trials - 1')
+    parser.add_argument('--objects', nargs='+', metavar='OBJECT',
+                        help='--settings-grasps: only these objects')
+    parser.add_argument('--no-rtf', action='store_true',
+                        help='--settings-grasps: skip the RTF table')
     parser.add_argument('--docs', action='store_true',
                         help='also write docs/img/sim_grasps.png and docs/img/sim_dataset.png')
     args = parser.parse_args()
@@ -318,14 +355,20 @@ def main():
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
     machine_info = machine()
     print(f'machine: {machine_info}')
-    rtf = rtf_section()
-    tendon, bare = rtf['default']['rtf_wall'], rtf['default']['bare_wall']
+    if args.no_rtf and args.settings_grasps:
+        rtf = {}
+    else:
+        rtf = rtf_section()
+        tendon, bare = rtf['default']['rtf_wall'], rtf['default']['bare_wall']
     if args.rtf_only or args.settings_grasps:
         result = dict(machine=machine_info, rtf_goal=20, **rtf)
         if args.settings_grasps:
-            result['settings_grasps'] = settings_grasps(args.settings_grasps, trials)
+            result['settings_grasps'] = settings_grasps(args.settings_grasps, trials,
+                                                        args.first_seed, args.objects)
+            result['settings_grasps_seeds'] = [args.first_seed, args.first_seed + trials - 1]
         machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)
-        write_json(result, os.path.join(TOP, 'out', 'bench', 'bench_sim_rtf.json'))
+        name = 'bench_sim_rtf' if rtf else 'bench_sim_grasps'
+        write_json(result, os.path.join(TOP, 'out', 'bench', f'{name}.json'))
         return
     fps = camera_fps()
     for size, value in fps.items():

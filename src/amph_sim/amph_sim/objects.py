@@ -5,8 +5,8 @@ untextured, in metres with z up. Masses are the YCB set's published ones. Collis
 shapes are kept cheap: convex objects collide as their hull thinned to at most
 HULL_VERTICES spread-out vertices (the apple's full hull has 4374; an object may collide
 as its bounding box instead, `box`); concave shapes get a convex decomposition
-(pybullet.vhacd; the pitcher's is split by hand to keep its handle open), computed once
-and cached under
+(pybullet.vhacd; the mug and the pitcher are split by hand: few hulls, their openings and
+handles kept open), computed once and cached under
 $AMPH_SIM_CACHE, else $AMPH_DATA/cache/amph_sim, else ~/.cache/amph_sim (never in git).
 This module imports no pybullet; world.py calls back into it with the decomposition.
 """
@@ -16,7 +16,7 @@ import hashlib
 import json
 import os
 
-CACHE_VERSION = 3              # bump when the meshes or the V-HACD parameters change
+CACHE_VERSION = 4              # bump when the meshes or the V-HACD parameters change
 ROLLING_FRICTION = 1e-4        # m, every object's rolling friction (its URDF's contact)
 
 
@@ -165,13 +165,19 @@ def _spread(points, n):
     return points[chosen]
 
 
-def _hulls_obj(vertices, masks):
-    """Return an OBJ with the convex hull of each vertex subset as its own object."""
+def _hulls_obj(vertices, masks, max_vertices=None):
+    """Return an OBJ with the convex hull of each vertex subset as its own object.
+
+    Each hull is of at most max_vertices (default HULL_VERTICES; or one number per subset)
+    spread-out vertices.
+    """
     import trimesh
     lines = []
     offset = 0
-    for k, mask in enumerate(masks):
-        hull = trimesh.Trimesh(_spread(vertices[mask], HULL_VERTICES)).convex_hull
+    caps = max_vertices if isinstance(max_vertices, (list, tuple)) else [max_vertices] * len(
+        masks)
+    for k, (mask, cap) in enumerate(zip(masks, caps)):
+        hull = trimesh.Trimesh(_spread(vertices[mask], cap or HULL_VERTICES)).convex_hull
         lines.append(f'o part{k}')
         lines += [f'v {a:.6f} {b:.6f} {c:.6f}' for a, b, c in hull.vertices]
         lines += [f'f {a + offset + 1} {b + offset + 1} {c + offset + 1}'
@@ -203,8 +209,51 @@ def _pitcher_parts(mesh):
     return _hulls_obj(v, parts)
 
 
-HAND_MADE_PARTS = {'019_pitcher_base': _pitcher_parts}
-HAND_MADE_VERSION = 2          # bump when a hand-made split changes
+_MUG_AXIS = (-0.02091, 0.01728)   # the mug body's axis in the mesh (circle fit, r 4.02 cm)
+MUG_SECTORS = 6                    # the mug's wall and rim, each cut in this many sectors
+MUG_HULL_VERTICES = 24             # at most this many vertices per mug part (base: 96)
+
+
+def _mug_parts(mesh):
+    """Return an OBJ of the mug as 16 convex parts: base, wall, rim, handle.
+
+    V-HACD's 25 parts (the lower half solid, the rest a shell of small pieces) rest on the
+    stand with 4 of their bottoms (15 contact points where one flat base makes 4) and put
+    many hulls within reach of every finger. Here, from the mesh (outer radius 4.1 cm, a
+    1.5 mm wall, opening 3.95 cm in radius, the handle 4.4-7.0 cm out within 36 degrees of
+    the mesh's +x, z 1.4-6.8 cm): the base solid up to z = 4 cm (as V-HACD fills it), the
+    wall above it and the flared rim (z > 7.5 cm) in MUG_SECTORS sectors each (a sector's
+    chord leaves the opening 3.3 cm in radius or more), the handle as its lower junction,
+    bar and upper junction (its hole kept open: 1.5 cm from wall to bar); MUG_HULL_VERTICES per
+    part (the base 96: it is within 2 mm of the mesh round its rounded bottom edge, the wall
+    within 1 mm).
+    """
+    import numpy as np
+    v = mesh.vertices
+    rel = v[:, :2] - np.array(_MUG_AXIS)
+    radius = np.linalg.norm(rel, axis=1)
+    angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    z = v[:, 2]
+    handle = (np.abs(angle) < 36) & (radius > 0.0435) & (z < 0.072)
+    body = ~handle
+    base_top, rim = 0.04, 0.075
+    parts = [body & (z <= base_top + 0.001)]
+    sectors = []
+    for k in range(MUG_SECTORS):
+        start = -184.0 + 360.0 * k / MUG_SECTORS        # sectors overlap by 4 degrees
+        sectors.append(((angle - start) % 360.0 <= 360.0 / MUG_SECTORS + 8.0)
+                       & (radius > 0.037))
+    parts += [body & s & (z >= base_top - 0.005) & (z <= rim + 0.002) for s in sectors]
+    parts += [s & (z >= rim - 0.002) for s in sectors]
+    parts += [handle & (z < 0.032),                                   # lower junction
+              handle & (radius > 0.057) & (z > 0.022) & (z < 0.062),  # bar
+              handle & (z > 0.055)]                                   # upper junction
+    caps = [HULL_VERTICES] + [MUG_HULL_VERTICES] * (len(parts) - 1)
+    return _hulls_obj(v, parts, caps)
+
+
+HAND_MADE_PARTS = {'019_pitcher_base': _pitcher_parts, '025_mug': _mug_parts}
+HAND_MADE_VERSION = 3          # bump when a hand-made split changes
 HULL_VERTICES = 96             # at most this many vertices per convex collision part
 BOX = 'box'                    # collision_mesh entry: the bounding box as a primitive
 

@@ -92,3 +92,41 @@ def test_contact_threshold_knob_drops_contacts_made_before_touching():
         assert _contacts_at_gap(again, 0.001) > 0
     finally:
         again.close()
+
+
+def test_the_mug_collides_as_few_parts_with_its_opening_and_handle_open(world):
+    import math
+
+    import numpy as np
+    import pybullet as pb
+
+    from amph_sim import objects
+    c = world.client
+    world.load_object('025_mug')
+    shapes = pb.getCollisionShapeData(world.object, -1, physicsClientId=c)
+    assert len(shapes) == 16                               # V-HACD made 25
+    world.pose_object_at((0.0, 2.0, 0.5), 0.0, stand=False, anchor=(0.0, 0.0, 0.0))
+    origin = np.array((0.0, 2.0, 0.5))
+    axis = origin + (*objects._MUG_AXIS, 0.0)
+
+    def hit(start, end):
+        return pb.rayTest(tuple(start), tuple(end), physicsClientId=c)[0]
+
+    # Down the axis: the first surface is the inside bottom (4 cm up), not a lid at the rim.
+    inside = hit(axis + (0, 0, 0.2), axis)
+    assert inside[0] == world.object and 0.035 < inside[3][2] - origin[2] < 0.045
+    # Across the opening, 1 cm under the rim: the wall is 3.2-4.2 cm from the axis.
+    for a in np.radians(np.arange(0, 360, 30)):
+        out = np.array((math.cos(a), math.sin(a), 0.0))
+        wall = hit(axis + (0, 0, 0.07), axis + (0, 0, 0.07) + 0.06 * out)
+        assert wall[0] == world.object
+        assert 0.032 < np.linalg.norm(np.array(wall[3][:2]) - axis[:2]) < 0.042
+    # Through the handle's hole (5 cm from the axis, along the handle's tangent): nothing.
+    hole = axis + (0.05, 0.0, 0.045)
+    assert hit(hole - (0, 0.01, 0), hole + (0, 0.01, 0))[0] == -1
+    assert hit(hole - (0.02, 0, 0), hole + (0.03, 0, 0))[0] == world.object
+    # On its stand it rests on one flat base: at most one manifold (4 points), V-HACD's 15.
+    world.place_object('025_mug')
+    world.step(48)
+    assert 1 <= len(pb.getContactPoints(world.stand, world.object, physicsClientId=c)) <= 4
+    world.remove_object()
