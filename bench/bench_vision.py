@@ -211,19 +211,23 @@ def _child(task, arch, payload, queue):
         img = data['frame']
         for _ in range(20):
             clf.predict(img)
-        times = []
+        times, cpu = [], []
         for _ in range(payload['frames']):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             clf.predict(img)
+            cpu.append((time.thread_time() - c0) * 1e3)
             times.append((time.perf_counter() - t0) * 1e3)
-        out = {'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95))}
+        # Wall time suffers from the other processes on a shared machine; thread CPU less.
+        out = {'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95)),
+               'cpu_median_ms': float(np.median(cpu)), 'cpu_p95_ms': float(np.percentile(cpu, 95))}
     elif task == 'train':
         recipe = recipe_for(arch)
         if payload.get('recipe') == 'previous':
             _previous_recipe(recipe)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         train_default(x, y, recipe, holdout=0.25)  # the trainer node's FULL retrain
-        out = {'seconds': time.perf_counter() - t0, 'images': int(len(y)),
+        out = {'seconds': time.perf_counter() - t0, 'thread_cpu_s': time.thread_time() - c0,
+               'images': int(len(y)),
                'trained_on': int(len(y) - round(0.25 * len(y))), 'epochs': recipe.epochs,
                'recipe': payload.get('recipe', 'current')}
     elif task == 'adapt':
@@ -245,12 +249,17 @@ def _child(task, arch, payload, queue):
 def _previous_recipe(recipe):
     """Undo this version's speed-ups in this process: the recipe measured before them.
 
-    Before: Tensor.std for the colour spread (~6x slower on CPU than the mean of squares)
-    and convolutions on contiguous (not channels-last) tensors; the same 40 epochs.
+    Before: Tensor.std for the colour spread (~6x slower on CPU than the mean of squares),
+    convolutions on contiguous (not channels-last) tensors and torch's affine_grid for the
+    augmentation's sampling grid (not the separable one); the same 40 epochs.
     """
+    import torch
+
     from amph_perception.vision import models, trainer
     models._mean_std = lambda x: (x.mean(dim=(2, 3)), x.std(dim=(2, 3)))
     trainer._has_conv = lambda model: False
+    trainer._affine_grid = lambda theta, shape: torch.nn.functional.affine_grid(
+        theta, list(shape), align_corners=False)
     recipe.epochs = 40
 
 
@@ -370,6 +379,9 @@ def main(argv=None):
         result['goals'].update({
             'inference_ms': {'value': sp['inference_1_thread']['median_ms'], 'goal': '<= 2',
                              'met': sp['inference_1_thread']['median_ms'] <= 2},
+            'inference_cpu_ms': {'value': sp['inference_1_thread']['cpu_median_ms'],
+                                 'goal': '<= 2 (thread CPU)',
+                                 'met': sp['inference_1_thread']['cpu_median_ms'] <= 2},
             'full_retrain_s': {'value': sp['full_retrain_1_thread']['seconds'],
                                'images': sp['full_retrain_1_thread']['images'],
                                'goal': '<= 30 (840 images)',
@@ -413,9 +425,11 @@ def print_table(result):
             continue
         inf, tr, ad = (sp['inference_1_thread'], sp['full_retrain_1_thread'],
                        sp['fast_adapt_1_thread'])
-        print(f'  {arch:9s} inference {inf["median_ms"]:.2f} ms/frame (p95 {inf["p95_ms"]:.2f}, '
-              f'peak {inf["peak_rss_mb"]:.0f} MB) | full retrain {tr["seconds"]:.1f} s '
-              f'(CPU {tr["cpu_s"]:.1f} s) on {tr["images"]} images (peak '
+        print(f'  {arch:9s} inference {inf["median_ms"]:.2f} ms/frame (p95 {inf["p95_ms"]:.2f}; '
+              f'thread CPU {inf.get("cpu_median_ms", float("nan")):.2f}, p95 '
+              f'{inf.get("cpu_p95_ms", float("nan")):.2f}; peak {inf["peak_rss_mb"]:.0f} MB) | '
+              f'full retrain {tr["seconds"]:.1f} s (CPU {tr["cpu_s"]:.1f} s) on {tr["images"]} '
+              f'images (peak '
               f'{tr["peak_rss_mb"]:.0f} MB) | adapt {ad["seconds"]:.2f} s warm, '
               f'{ad["cold_seconds"]:.2f} s cold (CPU '
               f'{ad["cpu_s"]:.2f} s, peak {ad["peak_rss_mb"]:.0f} MB)')

@@ -5,7 +5,7 @@ import torch
 
 from amph_perception.vision.classifier import GraspClassifier, posteriors_of
 from amph_perception.vision.models import build_model
-from amph_perception.vision.trainer import augment_batch, fit, Recipe
+from amph_perception.vision.trainer import _affine_grid, augment_batch, fit, Recipe
 
 torch.set_num_threads(1)
 
@@ -63,6 +63,17 @@ def test_augmentation_is_seeded_varied_and_keeps_the_picture():
     assert not torch.allclose(a[0], a[1])
     bright = (a > a.mean(dim=(2, 3), keepdim=True)).float().mean(dim=(2, 3))
     assert ((bright > 0.04) & (bright < 0.2)).all()
+
+
+def test_the_separable_sampling_grid_is_torchs_affine_grid():
+    theta = torch.as_tensor(np.random.default_rng(4).normal(0, 1, (5, 2, 3)),
+                            dtype=torch.float32)
+    for shape in ((5, 3, 60, 80), (5, 3, 7, 4)):
+        want = torch.nn.functional.affine_grid(theta, list(shape), align_corners=False)
+        got = _affine_grid(theta, shape)
+        assert got.shape == want.shape and torch.allclose(got, want, atol=1e-5)
+    # Each image of the batch gets its own transform.
+    assert not torch.allclose(got[0], got[1])
 
 
 def test_label_smoothing_bounds_the_confidence_on_the_training_set():
