@@ -46,7 +46,8 @@ def _place(world, name, **kwargs):
         return world.place_object(name, **kwargs)
 
 
-def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, **world_options):
+def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, seed=None,
+                     **world_options):
     """Return (RTF with tendons, RTF of plain pybullet on the same motion) for the mug grasp.
 
     Run 1: the tendon hand (motors, encoders, PIDs, cords, springs) closes the cylindrical
@@ -55,7 +56,8 @@ def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, **
     setJointMotorControlArray and one stepSimulation per step): plain PyBullet on the same
     scene and the same motion, so the difference is the cost of our per-step Python.
     clock: time.perf_counter (wall, the default) or time.thread_time (this thread's CPU
-    time: less sensitive to other jobs on a shared machine).
+    time: less sensitive to other jobs on a shared machine). seed: the mug at a trial's
+    randomised pose (World.place_object) instead of the nominal one.
     """
     import pybullet as pb
 
@@ -66,7 +68,7 @@ def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, **
     for replay in (False, True):
         world = _world(hand_params=hand_params, **world_options)
         try:
-            _place(world, '025_mug')
+            _place(world, '025_mug', randomize=seed is not None, seed=seed or 0)
             world.step(10)
             world.set_setpoints(dict(zip(MOTOR_NAMES,
                                          load_postures()['cylindrical'].targets)))
@@ -152,6 +154,7 @@ def _settings():
     return {
         'default': {},
         'mug_vhacd': dict(vhacd_mug=True),
+        'previous_default': dict(vhacd_mug=True, solver_residual=1e-3),
         'all_50_iterations': dict(solver_residual=1e-7),
         'residual_1e-3': dict(solver_residual=1e-3),
         'residual_1e-2': dict(solver_residual=1e-2),
@@ -168,8 +171,8 @@ def _settings():
     }
 
 
-SETTINGS = ('default', 'mug_vhacd', 'all_50_iterations', 'residual_1e-3', 'residual_1e-2',
-            'residual_1e-1', 'iterations_20', 'iterations_10',
+SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 'residual_1e-3',
+            'residual_1e-2', 'residual_1e-1', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'no_rolling_2mm',
             'pids_120hz', 'fast', 'fastest')
 
@@ -205,6 +208,37 @@ def rtf_section():
     return dict(default=default, settings=rows, step_breakdown=breakdown,
                 real_time_factor=default['rtf_wall'],
                 baseline_bare_pybullet_rtf=default['bare_wall'])
+
+
+def rtf_compare(names, repeats=5, seconds=10.0, seeded=False):
+    """Thread-CPU RTF of the mug routine for each named setting, interleaved, `repeats` times.
+
+    One real_time_factor run (tendons and the bare replay) per setting per round, the
+    settings taking turns, so a change of the machine's load hits all of them alike; the
+    median of the rounds is reported (the single table above swings by 20-40 % on a
+    loaded 2-core machine). seeded: round k places the mug at trial seed k's pose (the
+    grasp's contacts, and so its cost, differ from pose to pose). Returns {name: {rtf_cpu,
+    bare_cpu, rounds}}.
+    """
+    settings = _settings()
+    rounds = {name: [] for name in names}
+    for k in range(repeats):
+        for name in names:
+            rounds[name].append(real_time_factor(seconds, clock=time.thread_time,
+                                                 seed=k if seeded else None,
+                                                 **settings[name]))
+    out = {}
+    print(f'real-time factor (thread CPU), median of {repeats} interleaved rounds'
+          f'{" (mug at seeds 0-%d)" % (repeats - 1) if seeded else " (nominal pose)"}:')
+    for name in names:
+        tendon = sorted(r[0] for r in rounds[name])
+        bare = sorted(r[1] for r in rounds[name])
+        out[name] = dict(rtf_cpu=round(tendon[repeats // 2], 2),
+                         bare_cpu=round(bare[repeats // 2], 2),
+                         rounds=[round(r[0], 2) for r in rounds[name]])
+        print(f'  {name:24s} {out[name]["rtf_cpu"]:5.1f}x  [bare {out[name]["bare_cpu"]:5.1f}x]'
+              f'  rounds {" ".join(f"{r:.1f}" for r in out[name]["rounds"])}', flush=True)
+    return out
 
 
 def settings_grasps(names, trials, first_seed=0, only=None):
@@ -346,6 +380,12 @@ def main():
                         help='--settings-grasps: only these objects')
     parser.add_argument('--no-rtf', action='store_true',
                         help='--settings-grasps: skip the RTF table')
+    parser.add_argument('--compare', nargs='+', metavar='NAME', choices=sorted(SETTINGS),
+                        help='only the RTF of these settings, interleaved rounds, median '
+                        '(out/bench/bench_sim_compare.json)')
+    parser.add_argument('--repeats', type=int, default=5, help='--compare: rounds')
+    parser.add_argument('--seeded', action='store_true',
+                        help='--compare: round k with the mug at trial seed k')
     parser.add_argument('--docs', action='store_true',
                         help='also write docs/img/sim_grasps.png and docs/img/sim_dataset.png')
     args = parser.parse_args()
@@ -355,6 +395,14 @@ def main():
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
     machine_info = machine()
     print(f'machine: {machine_info}')
+    if args.compare:
+        result = dict(machine=machine_info, rtf_goal=20,
+                      compare=rtf_compare(args.compare, args.repeats, seeded=args.seeded),
+                      seeded=args.seeded)
+        machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)
+        name = 'bench_sim_compare_seeded' if args.seeded else 'bench_sim_compare'
+        write_json(result, os.path.join(TOP, 'out', 'bench', f'{name}.json'))
+        return
     if args.no_rtf and args.settings_grasps:
         rtf = {}
     else:

@@ -97,9 +97,10 @@ class SimulatorNode(Node):
                                  'simulated seconds per wall-clock second'))
         iterations = int(param('solver_iterations', 50,
                                'pybullet solver iterations at most (grasps measured with 50)'))
-        residual = float(param('solver_residual', 1e-3,
-                               'pybullet solver stops iterating once no velocity changes by '
-                               'more than this (m/s); 1e-7 = always all iterations'))
+        residual = float(param('solver_residual', 0.1,          # world.SOLVER_RESIDUAL
+                               'pybullet solver stops iterating once the squares of the '
+                               'velocity changes of an iteration sum to less than this '
+                               '((m/s)^2; 1e-3 before; 1e-7 = always all iterations)'))
         friction = bool(param('hinge_friction', True,
                               'model the finger hinges\' friction (costs a third of the '
                               'step; the dice pinch needs it)'))

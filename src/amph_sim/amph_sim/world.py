@@ -34,6 +34,10 @@ CAMERA_FOV = 75.0
 ROLLING_FRICTION = 1e-4
 #: Bullet's contactBreakingThreshold (its default; process-wide, see World).
 CONTACT_THRESHOLD = 0.02
+#: Bullet's solverResidualThreshold: the solver stops once the squares of the velocity
+#: changes an iteration makes (one per constraint row) sum to less than this ((m/s)^2);
+#: 1e-3 before (see World).
+SOLVER_RESIDUAL = 0.1
 
 
 def _matrix_to_quaternion(cols):
@@ -103,14 +107,16 @@ class World:
     """One PyBullet client with the hand, the stand and at most one object."""
 
     def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
-                 solver_iterations=50, hinge_friction=True, solver_residual=1e-3,
+                 solver_iterations=50, hinge_friction=True, solver_residual=SOLVER_RESIDUAL,
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
         contact_threshold trade fidelity for speed: the grasps were measured with the
         defaults (up to 50 iterations, stopping early once an iteration's residual is
-        below solver_residual; hinge friction as velocity motors; rolling friction
+        below solver_residual, SOLVER_RESIDUAL: holding the mug, 17 iterations on average
+        where 1e-3 took 41 (half of the steps all 50), 1.3x faster, the grasps as good;
+        hinge friction as velocity motors; rolling friction
         ROLLING_FRICTION on the fingers and the object, 0 drops its two solver rows per
         contact; contact_threshold is Bullet's contactBreakingThreshold, 0.02: the margin
         of every bounding box and the scale of how far apart contact points are made and

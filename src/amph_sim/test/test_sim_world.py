@@ -24,8 +24,11 @@ def test_free_finger_settles_at_static_equilibrium(world):
     # Hinge friction (1 mN m) leaves the joints a little short of the frictionless answer.
     assert measured == pytest.approx(expected, abs=0.04)
     assert all(m > 0.3 for m in measured)
-    # The other fingers' cords stayed slack: springs hold them open.
-    assert abs(angles['ring_mcp']) < 0.02 and world.model.tension['ring_flex'] < 0.05
+    # The other fingers' cords stayed slack: springs hold them open. (A distal joint rests up
+    # to 4.3 degrees past its soft extension stop, which pulls its cord 0.4 mm, 0.44 N, taut;
+    # the flexed index pulls 2.9 N.)
+    assert abs(angles['ring_mcp']) < 0.02 and world.model.tension['ring_flex'] < 0.6
+    assert world.model.tension['index_flex'] > 2.0
 
 
 def test_opening_releases_the_finger(world):
