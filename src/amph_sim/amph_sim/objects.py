@@ -186,27 +186,37 @@ def _hulls_obj(vertices, masks, max_vertices=None):
     return '\n'.join(lines) + '\n'
 
 
-def _pitcher_parts(mesh):
-    """Return an OBJ of the pitcher as convex parts: body, handle bar, its two junctions.
+PITCHER_AXIS = (-0.013, 0.037)     # the pitcher body's axis in the mesh
 
-    V-HACD closes the handle's 2.5 cm opening, which a hook grasp needs open; the handle
-    (from the mesh: 36-48 deg round the body axis at (-0.013, 0.037), bar 8.3-10 cm out,
-    opening from z = 0.10 to 0.205 m) is split by hand instead.
+
+def _pitcher_parts(mesh):
+    """Return an OBJ of the pitcher as convex parts that keep its handle's opening open.
+
+    V-HACD closes the handle's 2.5 cm opening, which a hook grasp needs open. The handle
+    (from the mesh: 36-48 deg round the body axis PITCHER_AXIS, bar 8.3-10 cm out, opening
+    from z = 0.10 to 0.205 m) is split by hand: the body in 1 cm slices (each hull follows
+    the body's taper: 5.7-6.1 cm radius where the fingers go), the bar in 2 cm segments
+    (inner face 8.0-8.3 cm out), the junctions as one hull each, which leaves the mesh's
+    2.1-2.5 cm opening (the hull of the whole body and of the whole bar, whose curved ends
+    reach in, left 1.4 cm: a 1.9 cm finger could not enter). The pitcher also stands
+    upright on its flat bottom (the whole body's hull rocked it 1-2 degrees).
     """
     import numpy as np
     v = mesh.vertices
-    rel = v[:, :2] - np.array([-0.013, 0.037])
+    rel = v[:, :2] - np.array(PITCHER_AXIS)
     radius = np.linalg.norm(rel, axis=1)
     angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
     sector = (angle > 25) & (angle < 60)
     z = v[:, 2]
-    parts = [
-        ~(sector & (radius > 0.066)),                              # body (and spout)
-        sector & (radius > 0.079) & (z > 0.095) & (z < 0.215),    # bar
-        sector & (radius > 0.062) & (z > 0.07) & (z < 0.104),     # lower junction
-        sector & (radius > 0.062) & (z > 0.202) & (z < 0.235),    # upper junction
-    ]
-    return _hulls_obj(v, parts)
+    body = ~(sector & (radius > 0.066))
+    edges = [-0.01, 0.05, 0.08] + [0.09 + 0.01 * k for k in range(13)] + [0.25]
+    bar = [0.095 + 0.02 * k for k in range(6)] + [0.215]
+    parts = [body & (z >= lo - 0.001) & (z <= hi + 0.001) for lo, hi in zip(edges, edges[1:])]
+    parts += [sector & (radius > 0.0805) & (z >= lo - 0.001) & (z <= hi + 0.001)
+              for lo, hi in zip(bar, bar[1:])]
+    parts += [sector & (radius > 0.062) & (z > 0.07) & (z < 0.104),      # lower junction
+              sector & (radius > 0.062) & (z > 0.202) & (z < 0.235)]     # upper junction
+    return _hulls_obj(v, [p for p in parts if p.sum() >= 4])
 
 
 _MUG_AXIS = (-0.02091, 0.01728)   # the mug body's axis in the mesh (circle fit, r 4.02 cm)
@@ -253,7 +263,7 @@ def _mug_parts(mesh):
 
 
 HAND_MADE_PARTS = {'019_pitcher_base': _pitcher_parts, '025_mug': _mug_parts}
-HAND_MADE_VERSION = 3          # bump when a hand-made split changes
+HAND_MADE_VERSION = 4          # bump when a hand-made split changes
 HULL_VERTICES = 96             # at most this many vertices per convex collision part
 BOX = 'box'                    # collision_mesh entry: the bounding box as a primitive
 

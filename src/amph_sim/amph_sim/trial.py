@@ -115,7 +115,7 @@ class Handle:
     palm: tuple
 
 
-_PITCHER_AXIS = (-0.013, 0.037)           # the body's axis in the mesh (objects.py)
+_PITCHER_AXIS = objects.PITCHER_AXIS      # the body's axis in the mesh
 _PITCHER_HANDLE_DEG = 42.0                # the bar's direction round it (36-48 deg)
 
 #: Handles offered for a hook. The pitcher's opening is 2.1-2.5 cm between body and bar (the
@@ -131,49 +131,6 @@ HANDLES = {
                 0.1515),
         yaw=-math.radians(_PITCHER_HANDLE_DEG), palm=(0.004, 0.0, 0.123)),
 }
-
-
-def _pitcher_hook_parts(mesh):
-    """Return an OBJ of the pitcher as convex parts that keep its handle's opening open.
-
-    objects.py's split (body, bar, two junctions as four hulls) leaves 1.4 cm between the
-    hull of the whole body (as wide as its widest slice) and the hull of the whole bar
-    (whose curved ends reach in): a 1.9 cm finger cannot enter. Here the body is cut in
-    1 cm slices (each hull follows the body's taper: 5.7-6.1 cm radius where the fingers
-    go) and the bar in 2 cm segments (inner face 8.0-8.3 cm out), which leaves the mesh's
-    2.1-2.5 cm; the junctions are as in objects.py. The pitcher then also stands upright on
-    its flat bottom (the whole body's hull rocked it 1-2 degrees).
-    """
-    v = mesh.vertices
-    rel = v[:, :2] - np.array(_PITCHER_AXIS)
-    radius = np.linalg.norm(rel, axis=1)
-    angle = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
-    sector = (angle > 25) & (angle < 60)
-    z = v[:, 2]
-    body = ~(sector & (radius > 0.066))
-    edges = [-0.01, 0.05, 0.08] + [0.09 + 0.01 * k for k in range(13)] + [0.25]
-    bar = [0.095 + 0.02 * k for k in range(6)] + [0.215]
-    parts = [body & (z >= lo - 0.001) & (z <= hi + 0.001) for lo, hi in zip(edges, edges[1:])]
-    parts += [sector & (radius > 0.0805) & (z >= lo - 0.001) & (z <= hi + 0.001)
-              for lo, hi in zip(bar, bar[1:])]
-    parts += [sector & (radius > 0.062) & (z > 0.07) & (z < 0.104),      # lower junction
-              sector & (radius > 0.062) & (z > 0.202) & (z < 0.235)]     # upper junction
-    return objects._hulls_obj(v, [p for p in parts if p.sum() >= 4])
-
-
-def use_hook_decomposition():
-    """Collide the pitcher as _pitcher_hook_parts (cached apart from objects.py's split).
-
-    This belongs in objects.py (HAND_MADE_PARTS, HAND_MADE_VERSION); until it moves there
-    it is registered from here, and steps aside once objects.py has its own replacement.
-    """
-    name = '019_pitcher_base'
-    if objects.HAND_MADE_PARTS.get(name) is getattr(objects, '_pitcher_parts', None):
-        objects.HAND_MADE_PARTS[name] = _pitcher_hook_parts
-        objects.HAND_MADE_VERSION = f'{objects.HAND_MADE_VERSION}-hook1'
-
-
-use_hook_decomposition()
 
 
 def offer(world, name, seed, randomize=True):

@@ -45,7 +45,7 @@ def test_the_pitcher_collides_with_its_handle_open_to_a_finger(world):
                                physicsClientId=world.client)
         assert all(h[0] == world.object for h in hits)      # body one side, bar the other
         widths.append(np.linalg.norm(np.array(hits[0][3]) - np.array(hits[1][3])))
-    # objects.py's own four hulls leave 1.4 cm; the index finger is 1.9 cm thick.
+    # The former four hulls (body, bar, junctions) left 1.4 cm; the index is 1.9 cm thick.
     assert min(widths) > 0.0205 and max(widths) < 0.027, widths
 
 
