@@ -159,6 +159,7 @@ def _settings():
         'residual_1e-3': dict(solver_residual=1e-3),
         'residual_1e-2': dict(solver_residual=1e-2),
         'residual_1e-1': dict(solver_residual=1e-1),
+        'iterations_30': dict(solver_iterations=30),
         'iterations_20': dict(solver_iterations=20),
         'iterations_10': dict(solver_iterations=10),
         'no_hinge_friction': dict(hinge_friction=False),
@@ -172,7 +173,7 @@ def _settings():
 
 
 SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 'residual_1e-3',
-            'residual_1e-2', 'residual_1e-1', 'iterations_20', 'iterations_10',
+            'residual_1e-2', 'residual_1e-1', 'iterations_30', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'no_rolling_2mm',
             'pids_120hz', 'fast', 'fastest')
 
