@@ -3,6 +3,7 @@
     python bench/bench_vision.py --data out/render/train --test out/render/test
     python bench/bench_vision.py            # no data: synthetic shapes (reported as such)
     python bench/bench_vision.py --data D --test T --arch cnn cnn:fixed-0 paper_mlp
+    python bench/bench_vision.py --data D --validate 4 --arch cnn   # choose on D only
 
 An --arch entry NAME:PREPROCESSING runs that network on another preprocessing of the images
 (e.g. cnn:fixed-0, the path before auto-exposure) for comparison in the same run; speed and
@@ -14,6 +15,12 @@ held-out views after each step: probability of the desired grasp and the correct
 Also inference time per frame on one thread, full retrain time on all images, fast
 adaptation time, peak memory of each. Writes out/bench/vision.json and
 docs/img/vision_adaptation.png.
+
+--validate K runs the same experiment on the training pool alone, for choosing a model or
+recipe without looking at the held-out views: each object's images are split into K folds
+(fixed split), each fold in turn is the validation set of a run on the others; it prints the
+wrong validation images per object summed over the folds (before the new object, at the end,
+the worst step, after a full retrain) and writes out/bench/vision_validate.json. No speed.
 """
 
 import argparse
@@ -55,6 +62,10 @@ def get_data(args):
             'kind': 'synthetic coloured shapes (NOT rendered YCB images)',
             'train': f'{args.per_object} per object, seed 1', 'test': 'seed 2'}
     images, objects, bad = load_set(args.data)
+    if args.validate:  # the training pool only; folds are made from it
+        return images, objects, [], [], {'kind': 'rendered, training pool only (validation)',
+                                         'train': os.path.abspath(args.data),
+                                         'unreadable': bad}
     if args.test:
         t_images, t_objects, t_bad = load_set(args.test)
         return images, objects, t_images, t_objects, {
@@ -180,6 +191,45 @@ def goals(curve):
                                           'goal': '<= 2',
                                           'met': max(drops.values()) <= 2 + 1e-9},
     }
+
+
+def validate(args, specs, objects, inputs, y_all):
+    """Run the experiment on K folds of the training pool; return the summed wrong counts.
+
+    `inputs` maps each spec to the preprocessed images of the pool (in `objects` order).
+    """
+    objs = np.array(objects)
+    fold_of = np.zeros(len(objs), int)
+    rng = np.random.default_rng(1)  # the split is fixed, whatever --seed
+    for obj in sorted(set(objs)):
+        idx = rng.permutation(np.flatnonzero(objs == obj))
+        for k, part in enumerate(np.array_split(idx, args.validate)):
+            fold_of[part] = k
+    out = {}
+    for spec, arch, _prep in specs:
+        x_all = inputs[spec]
+        totals = {key: {} for key in ('before', 'end', 'worst', 'full')}
+        for k in range(args.validate):
+            train = np.flatnonzero(fold_of != k)
+            train = train[np.random.default_rng(args.seed + k).permutation(len(train))]
+            val = np.flatnonzero(fold_of == k)
+            print(f'{spec}: validation fold {k + 1}/{args.validate}', flush=True)
+            curve = experiment(arch, x_all[train], y_all[train], objs[train], x_all[val],
+                               y_all[val], objs[val], args.step, args.seed)
+            steps = [s['objects'] for s in curve['steps']]
+            for obj in sorted(set(objs)):
+                wrong = {'before': steps[0][obj]['wrong'], 'end': steps[-1][obj]['wrong'],
+                         'worst': max(s[obj]['wrong'] for s in steps),
+                         'full': curve['full_retrain_at_end']['objects'][obj]['wrong']}
+                for key, n in wrong.items():
+                    totals[key][obj] = totals[key].get(obj, 0) + n
+        out[spec] = dict(totals, n_per_object={o: int((objs == o).sum()) for o in set(objs)})
+        print(f'\n{spec}: wrong validation images per object, summed over '
+              f'{args.validate} folds (before / end / worst step / full retrain)')
+        for obj in sorted(set(objs)):
+            print(f'  {obj:18s} ' + ' / '.join(f'{totals[key][obj]:3d}' for key in totals)
+                  + f'   of {out[spec]["n_per_object"][obj]}')
+    return out
 
 
 def _peak_rss_mb():
@@ -310,6 +360,8 @@ def main(argv=None):
     parser.add_argument('--step', type=int, default=20, help='new-object examples per step')
     parser.add_argument('--arch', nargs='+', default=['cnn', 'paper_mlp'])
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--validate', type=int, default=0, metavar='K',
+                        help='K-fold validation on --data only (no --test, no speed)')
     parser.add_argument('--speed-only', action='store_true',
                         help='re-measure speed and memory only, keep the curves of --out')
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'vision.json'))
@@ -335,6 +387,15 @@ def main(argv=None):
     inputs = {}
     for prep in sorted({p or PREPROCESSING for _s, _a, p in specs} | {PREPROCESSING}):
         inputs[prep] = (preprocess_batch(images, prep), preprocess_batch(t_images, prep))
+    if args.validate:
+        if args.validate < 2:
+            raise SystemExit('bench_vision: --validate needs at least 2 folds')
+        result = {'machine': machine(), 'data': data_info, 'folds': args.validate,
+                  'validation': validate(args, specs, objects, {
+                      s[0]: inputs[s[2] or PREPROCESSING][0] for s in specs}, y)}
+        result['machine']['load_average_at_end'] = os.getloadavg()
+        write_json(result, os.path.join(os.path.dirname(args.out), 'vision_validate.json'))
+        return 0
     x, xt = inputs[PREPROCESSING]
     # Banana examples in a fixed random order (the order the wearer would show them).
     order = np.random.default_rng(args.seed).permutation(len(y))
