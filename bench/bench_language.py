@@ -118,10 +118,11 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     audio = synthesise('hand, ' + sentence, voice, speed)
     if noise:
         audio = add_noise(audio, noise[1], np.random.default_rng(seed), kind=noise[0])
+    cpu0 = time.thread_time()
     heard = rec.recognize(audio)
     outcome = {'voice': voice, 'speed': speed, 'noise': noise, 'heard': heard.heard,
                'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s,
-               'reason': heard.reason}
+               'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason}
     if not heard.accepted:
         outcome['result'] = 'fail_speech'
         outcome['wrong_action'] = False
@@ -298,6 +299,7 @@ def main(argv=None):
     conditions = conditions[::4] if args.quick else conditions
     corpus = {e.text for e in load_corpus()}
     assert not corpus & {s for s, _ in UNTRAINED}, 'an untrained sentence is in the corpus'
+    load_start = list(os.getloadavg())
     nlu = Understander()
     t0 = time.perf_counter()
     rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
@@ -347,6 +349,7 @@ def main(argv=None):
             times.append(nlu.understand(t).runtime_ms)
     audio_s = sum(o['audio_s'] for r in rows for o in r['utterances'])
     decode_s = sum(o['decode_s'] for r in rows for o in r['utterances'])
+    decode_cpu_s = sum(o['decode_cpu_s'] for r in rows for o in r['utterances'])
     summary = {
         'trained_success_pct': mean('success', 'trained'),
         'untrained_success_pct': mean('success', 'untrained'),
@@ -363,6 +366,9 @@ def main(argv=None):
         'nlu_p95_ms': float(np.percentile(times, 95)),
         'speech_audio_s': audio_s, 'speech_decode_s': decode_s,
         'speech_x_real_time': audio_s / decode_s if decode_s else None,
+        'speech_decode_cpu_s': decode_cpu_s,
+        'speech_x_real_time_cpu': audio_s / decode_cpu_s if decode_cpu_s else None,
+        'load_average_start': load_start, 'load_average_end': list(os.getloadavg()),
         # what the alignment check (SpeechRecognizer.aligns) turned away, same utterances
         'unaligned_right_commands': sum(o.get('unaligned') == 'right' for r in rows
                                         for o in r['utterances']),
@@ -393,7 +399,9 @@ def main(argv=None):
           f"{summary['nlu_p95_ms']:.3f} ms (paper {PAPER['nlu_runtime_s'] * 1e3:.0f} ms; "
           f"goal <= 1 ms)")
     print(f"speech decoding {summary['speech_x_real_time']:.1f}x faster than real time "
-          f"({decode_s:.1f} s for {audio_s:.1f} s of audio; goal >= 10x)")
+          f"({decode_s:.1f} s for {audio_s:.1f} s of audio; goal >= 10x); thread CPU time "
+          f"{summary['speech_x_real_time_cpu']:.1f}x ({decode_cpu_s:.1f} s); load average "
+          f"{load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
     agree = None
     if second is not None:
         agree = agreement_summary(rows, oog)

@@ -15,7 +15,8 @@ def _rule_name(symbol):
     return re.sub(r'[^A-Za-z0-9_]', '_', symbol)
 
 
-def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=(), bare=None):
+def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=(), bare=None,
+              heads=None):
     """Return JSGF text whose public rule <utterance> is 'keyword (<VP> | <S>)'.
 
     Every non-terminal becomes a rule with its alternatives; every part-of-speech tag a rule
@@ -24,7 +25,10 @@ def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=(), 
     speech then decodes as garbage instead of being forced onto a command). With `bare`, a
     rule from a start symbol to one part-of-speech tag (VP -> VB: "open", "stop") only
     admits those words (e.g. ('stop',)): one-word commands are what other speech is most
-    often forced onto. The result stays a subset of what the parser accepts.
+    often forced onto. With `heads` ({'NP -> DT JJ NN': {2: ('grasp', 'grip')}, ...}: a
+    rule written as in grammar.cfg, a position in its right-hand side, the words allowed
+    there), those positions admit only those words ("a hook one" and "three grip one"
+    parse, but nobody says them). The result stays a subset of what the parser accepts.
     """
     grammar = grammar or load_grammar()
     lines = ['#JSGF V1.0;', '', f'grammar {name};', '']
@@ -45,8 +49,18 @@ def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=(), 
             if words:
                 alternatives.setdefault(rule.lhs, []).append(' | '.join(words))
             continue
-        alternatives.setdefault(rule.lhs, []).append(
-            ' '.join(f'<{_rule_name(s)}>' for s in rule.rhs))
+        only = (heads or {}).get(f"{rule.lhs} -> {' '.join(rule.rhs)}", {})
+        parts = []
+        for i, sym in enumerate(rule.rhs):
+            if i in only:
+                words = [w for w in grammar.words_of(sym) if w in only[i]]
+                if not words:
+                    raise ValueError(f'no word of {sym} in {only[i]} ({rule.lhs} -> '
+                                     f"{' '.join(rule.rhs)})")
+                parts.append('(' + ' | '.join(words) + ')')
+            else:
+                parts.append(f'<{_rule_name(sym)}>')
+        alternatives.setdefault(rule.lhs, []).append(' '.join(parts))
     for lhs, alts in alternatives.items():
         lines.append(f'<{_rule_name(lhs)}> = ' + ' | '.join(f'({a})' for a in alts) + ';')
     for tag in sorted(grammar.tags):
@@ -60,18 +74,21 @@ def read_dictionary(path):
     with open(path, encoding='utf-8', errors='replace') as f:
         for line in f:
             parts = line.split()
-            if len(parts) < 2:
-                continue
+            if len(parts) < 2 or parts[0].startswith((';', '#')):
+                continue  # comment lines
             word = re.sub(r'\(\d+\)$', '', parts[0]).lower()
             phones = [p for p in parts[1:] if not p.startswith('#')]
             prons.setdefault(word, []).append(' '.join(phones))
     return prons
 
 
-def make_dictionary(words, full_dictionary):
+def make_dictionary(words, full_dictionary, extra=None):
     """Return the dictionary text for `words`, pronunciations taken from `full_dictionary`.
 
-    Raises ValueError naming the words the shipped dictionary does not know.
+    `extra` ({word: [phone strings]}, e.g. read_dictionary of data/pronunciations.txt) adds
+    pronunciation variants after the shipped ones (duplicates are dropped; words not in
+    `words` are ignored). Raises ValueError naming the words the shipped dictionary does
+    not know.
     """
     prons = read_dictionary(full_dictionary)
     missing = sorted(w for w in words if w.lower() not in prons)
@@ -79,6 +96,10 @@ def make_dictionary(words, full_dictionary):
         raise ValueError(f'not in the pronunciation dictionary: {", ".join(missing)}')
     lines = []
     for word in sorted({w.lower() for w in words}):
-        for i, phones in enumerate(prons[word]):
+        variants = list(prons[word])
+        for phones in (extra or {}).get(word, []):
+            if phones not in variants:
+                variants.append(phones)
+        for i, phones in enumerate(variants):
             lines.append(f'{word}{"" if i == 0 else f"({i + 1})"} {phones}')
     return '\n'.join(lines) + '\n'

@@ -12,27 +12,48 @@ ignored (pocketsphinx's own keyword spotter found a short keyword such as "hand"
 about half of the synthesised utterances, so the grammar does the spotting). A keyword said
 alone arms the recogniser for the next utterance. Partial hypotheses (the search ended
 outside a final state) are rejected by parsing them and by the voice grammar's one-word
-rule. An utterance that gives no command is decoded once more with stronger dither (the
-search often finds nothing at all for speech it would find with slightly different noise);
-this was chosen on espeak-ng voices disjoint from the benchmark's held-out ones
-(bench/bench_language.py --set tuning). Streams are cut into utterances by Endpointer, whose
-speech gate adapts to the background noise level. No network, no downloads.
+rule, and so are paths that end in a verb the voice grammar allows no bare use of. A
+keyword path shorter than MIN_KEYWORD_S counts as no keyword (the search squeezes a keyword
+it forces onto other speech into a few frames). A partial path after the keyword is decoded
+again with stronger dither, with more Gaussians per frame, then with pocketsphinx's default
+language weight and insertion penalty (RETRY); this was chosen on espeak-ng voices
+disjoint from the benchmark's held-out ones (bench/bench_language.py --set tuning).
+Streams are cut into utterances by Endpointer, whose speech gate adapts to the background
+noise level. No network, no downloads.
 """
 
 from dataclasses import dataclass
 import os
+import re
 import tempfile
 import time
 
 import numpy as np
 
 from amph_language.grammar import load_grammar
-from amph_language.jsgf import make_dictionary, make_jsgf
+from amph_language.jsgf import make_dictionary, make_jsgf, read_dictionary
 
 RATE = 16000
 
-#: Further decodes of a partial path (chosen on the tuning voices, bench_language.py).
-RETRY = ({'dither': 60.0}, {'topn': 8})
+#: Further decodes of a partial path (chosen on the tuning voices, bench_language.py):
+#: stronger dither, more Gaussians per frame, then pocketsphinx's default lw/wip.
+RETRY = ({'dither': 60.0}, {'topn': 8}, {'lw': 6.5, 'wip': 0.65})
+
+#: A keyword shorter than this (seconds) was forced onto other speech (tuning voices).
+MIN_KEYWORD_S = 0.2
+
+#: Head words the voice grammar allows where the parser's grammar allows any noun (see
+#: make_jsgf's heads): a grasp type names a grasp or grip, a number a finger count, and
+#: "one" only follows a determiner ("that one").
+VOICE_HEADS = {
+    'NP -> DT JJ NN': {2: ('grasp', 'grip')}, 'NP -> JJ NN': {1: ('grasp', 'grip')},
+    'NP -> DT ADJP NN': {2: ('grasp', 'grip')}, 'NP -> ADJP NN': {1: ('grasp', 'grip')},
+    'ADJP -> CD NN': {1: ('finger',)}, 'NP -> DT NN': {1: ('hand', 'fingers', 'one')},
+    'NP -> NN': {0: ('hand', 'fingers')},
+}
+
+#: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
+PRONUNCIATIONS = 'pronunciations.txt'
 
 #: An utterance of the keyword alone arms the recogniser for this long (seconds of audio).
 ARM_SECONDS = 5.0
@@ -127,7 +148,9 @@ class SpeechRecognizer:
     """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
 
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
-                 garbage=None, bare=('stop',), retry=RETRY, check_alignment=True, **options):
+                 garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
+                 retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
+                 heads=None, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -143,6 +166,20 @@ class SpeechRecognizer:
         = all verbs; see make_jsgf): other speech was often forced onto "open" or "release".
         check_alignment: a command is only accepted when its words can be force-aligned to
         the audio (see aligns); False skips the check.
+        retry_empty: also retry when the search found no path at all (with the keyword
+        required, other speech then still needs the keyword's path to be accepted).
+        accept: optional callable(text) -> bool, e.g. whether the NLU grounds the text to a
+        command; text it refuses is not accepted and the utterance is retried like a
+        partial path (None = every parsed hypothesis is accepted).
+        min_keyword_s: the keyword's word segment(s) must last at least this long (seconds),
+        else the path counts as one without the keyword: a keyword the search forced onto
+        other speech was often squeezed into its minimum length (0.11-0.14 s where a
+        spoken "hand" took 0.3-0.45 s; bench_language.py --set tuning). 0 = no check.
+        heads: restrict the voice grammar's nouns, e.g. VOICE_HEADS (see make_jsgf; None =
+        every noun the parser's grammar allows).
+        pronunciations: a CMU-style file of extra pronunciation variants of grammar words
+        (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
+        None = the shipped ones only.
         Further keyword arguments are pocketsphinx options (beam=1e-60, ...).
         """
         from amph_language.parser import CykParser
@@ -157,9 +194,18 @@ class SpeechRecognizer:
         hmm, full_dict = model_paths()
         words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
-                              garbage=self.garbage, bare=bare)
+                              garbage=self.garbage, bare=bare, heads=heads)
         self.last_seg = []
         self.last_cmn = None
+        self.extra_prons = None
+        if pronunciations:
+            from amph_language.grammar import data_path
+            path = (pronunciations if os.path.sep in pronunciations
+                    else data_path(pronunciations))
+            self.extra_prons = read_dictionary(path)
+        self.retry_empty = bool(retry_empty)
+        self.min_keyword_s = float(min_keyword_s)
+        self.accept = accept
         self.aligner = (self._make_decoder(hmm, words, full_dict, search=False)
                         if check_alignment else None)
         self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
@@ -168,14 +214,15 @@ class SpeechRecognizer:
         for extra in retry or ():
             extra = dict(extra)
             dither = float(extra.pop('dither', self.dither))
-            decoder = (self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
-                                          **dict(options, **extra)) if extra else self.decoder)
+            decoder = (self._make_decoder(hmm, words, full_dict,
+                                          **{**options, 'wip': float(wip), 'lw': float(lw),
+                                             **extra}) if extra else self.decoder)
             self.retry.append((dither, decoder))
 
     def _make_decoder(self, hmm, words, full_dict, search=True, **options):
         from pocketsphinx import Config, Decoder
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
-            f.write(make_dictionary(words, full_dict))
+            f.write(make_dictionary(words, full_dict, self.extra_prons))
             dict_file = f.name
         try:
             decoder = Decoder(Config(hmm=hmm, dict=dict_file, lm=None, loglevel='FATAL',
@@ -204,10 +251,10 @@ class SpeechRecognizer:
         `at` is the utterance's time in the stream (seconds): a keyword said on its own
         arms the recogniser for the next utterance within ARM_SECONDS. None for one file.
         An utterance whose best path began with the keyword but gave no command (a partial
-        path) is decoded again with each of `retry` (stronger dither, then more Gaussians
-        per frame): the grammar search is brittle; a miss is safe to retry, only an
-        accepted command is acted on. Paths without the keyword are not retried (that
-        would let other speech through).
+        path) is decoded again with each of `retry` (stronger dither, more Gaussians
+        per frame, then lw 6.5 / wip 0.65): the grammar search is brittle; a miss is safe
+        to retry, only an accepted command is acted on. Paths without the keyword are not
+        retried (that would let other speech through).
         """
         audio = np.ascontiguousarray(audio, dtype=np.int16)
         t0 = time.perf_counter()
@@ -219,14 +266,18 @@ class SpeechRecognizer:
             result = SpeechResult(audio_s=audio.size / RATE)
             heard = self._dithered(audio, dither)
             self._interpret(self._decode(heard, decoder), result, at)
+            if result.accepted and self.accept is not None and not self.accept(result.text):
+                result.accepted, result.text = False, ''
+                result.reason = f'not a command: {result.heard!r}'
             if result.accepted and self.aligner is not None and not self.aligns(
                     heard, result.heard):
                 result.accepted, result.text = False, ''
                 result.reason = f'not aligned: {result.heard!r} does not fit the audio'
             result.decode_s = time.perf_counter() - t0
-            if (result.accepted or not result.heard or result.reason.startswith('keyword')
+            if (result.accepted or (not result.heard and not self.retry_empty)
+                    or result.reason.startswith('keyword')
                     or result.reason.startswith('not aligned')
-                    or (self.keyword and not result.keyword)):
+                    or (self.keyword and not result.keyword and result.heard)):
                 break
         return result
 
@@ -244,7 +295,8 @@ class SpeechRecognizer:
         armed = at is not None and self._armed_until is not None and at <= self._armed_until
         if self.keyword:
             kw = self.keyword.split()
-            if words[:len(kw)] == kw and hyp.split()[:len(kw)] == kw:
+            if (words[:len(kw)] == kw and hyp.split()[:len(kw)] == kw
+                    and self.keyword_seconds() >= self.min_keyword_s):
                 result.keyword = True
                 words = words[len(kw):]
                 if not words and at is not None:
@@ -263,6 +315,13 @@ class SpeechRecognizer:
         except Exception as exc:  # noqa: BLE001 - ParseFailure: a partial hypothesis
             result.reason = f'incomplete hypothesis {" ".join(words)!r}: {exc}'
             return
+        if (len(words) > 1 and self.bare is not None and words[-1] not in self.bare
+                and set(self.grammar.lexicon.get(words[-1], ())) == {'VB'}):
+            # only a bare verb ends in a verb, and the voice grammar has none but `bare`:
+            # the search ended outside a final state ("hand not fingers open")
+            result.reason = (f'incomplete hypothesis {" ".join(words)!r}: ends in a verb '
+                             'the voice grammar does not allow bare')
+            return
         if len(words) == 1 and self.bare is not None and words[0] not in self.bare:
             # the voice grammar has no such one-word command: the search ended outside a
             # final state ("hand, close hand" heard as the partial "hand open"), which the
@@ -272,6 +331,15 @@ class SpeechRecognizer:
         self._armed_until = None
         result.text = ' '.join(words)
         result.accepted = True
+
+    def keyword_seconds(self):
+        """Return how long the keyword lasted in the last decode (its word segments), else 0."""
+        kw = self.keyword.split()
+        segs = [(w, s, e) for w, s, e in self.last_seg if not w.startswith(('<', '['))]
+        names = [re.sub(r'\(\d+\)$', '', w) for w, _, _ in segs[:len(kw)]]
+        if not kw or names != kw:
+            return 0.0
+        return (segs[len(kw) - 1][2] - segs[0][1] + 1) / 100.0
 
     def aligns(self, audio, text):
         """Return whether the words `text` can be force-aligned to the whole `audio`.

@@ -100,3 +100,42 @@ def test_missing_pronunciation_is_named():
     _hmm, full = model_paths()
     with pytest.raises(ValueError, match='qwxzzy'):
         make_dictionary({'hand', 'qwxzzy'}, full)
+
+
+def test_voice_heads_restrict_nouns_and_every_sentence_still_parses():
+    from amph_language.speech import VOICE_HEADS
+    grammar = load_grammar()
+    jsgf = make_jsgf(grammar, keyword='hand', bare=('stop',), heads=VOICE_HEADS)
+    rules = _rules(jsgf)
+    assert '(<ADJP> (grasp | grip))' in rules['NP'] and rules['ADJP'] == '(<CD> (finger))'
+    rng = random.Random(11)
+    parser = CykParser(grammar)
+    for _ in range(400):
+        words = _expand(rules, rules['utterance'], rng)[1:]
+        parser.parse(words)
+        for i, w in enumerate(words[1:], 1):
+            if words[i - 1] in grammar.words_of('JJ'):
+                assert w in ('grasp', 'grip'), words  # never "a hook one"
+            if w == 'one':
+                assert words[i - 1] in grammar.words_of('DT'), words
+    import pytest
+    with pytest.raises(ValueError, match='NP -> DT NN'):
+        make_jsgf(grammar, heads={'NP -> DT NN': {1: ('banana',)}})
+
+
+def test_extra_pronunciations_are_variants(tmp_path):
+    from amph_language.grammar import data_path
+    _hmm, full = model_paths()
+    extra_file = tmp_path / 'extra.txt'
+    extra_file.write_text('# comment line\ngrasp G R AA S P\ngrasp G R AE S P\n'
+                          'hand HH AA N D\nbanana B AH N AE N AH\n')
+    extra = read_dictionary(str(extra_file))
+    assert '#' not in extra
+    text = make_dictionary({'grasp', 'hand'}, full, extra)
+    assert text.splitlines() == ['grasp G R AE S P', 'grasp(2) G R AA S P', 'hand HH AE N D',
+                                 'hand(2) HH AA N D']
+    # the shipped variants: grammar words, phones of the acoustic model's phone set
+    phones = {p for prons in read_dictionary(full).values() for pr in prons for p in pr.split()}
+    shipped = read_dictionary(data_path('pronunciations.txt'))
+    assert shipped and set(shipped) <= set(load_grammar().words())
+    assert all(set(pr.split()) <= phones for prons in shipped.values() for pr in prons)

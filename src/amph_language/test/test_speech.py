@@ -5,8 +5,9 @@ import pytest
 import soundfile
 
 from amph_language.nlu import Understander
-from amph_language.speech import (AudioError, Endpointer, load_wav, RATE,
-                                  SpeechRecognizer, to_mono_16k)
+from amph_language.speech import (AudioError, Endpointer, load_wav, MIN_KEYWORD_S,
+                                  PRONUNCIATIONS, RATE, SpeechRecognizer, to_mono_16k,
+                                  VOICE_HEADS)
 from amph_language.synth import synthesise
 
 
@@ -104,6 +105,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
                             ('hand close hand', True)]:
         monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
         monkeypatch.setattr(rec, 'aligner', None)  # no alignment check of made-up paths
+        monkeypatch.setattr(rec, 'min_keyword_s', 0.0)  # made-up paths have no segments
         result = rec.recognize(audio)
         assert result.accepted is accepted, (heard, result)
         if not accepted:
@@ -112,7 +114,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
 
 def test_a_partial_path_is_decoded_again(monkeypatch):
     rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0}, {'topn': 8}),
-                           check_alignment=False)
+                           check_alignment=False, min_keyword_s=0.0)
     assert len(rec.retry) == 2 and rec.retry[0] == (60.0, rec.decoder)
     assert rec.retry[1][1] is not rec.decoder and rec.retry[1][1].config['topn'] == 8
     audio = synthesise('hand, perform a pinch grasp', 'en-us', 160)
@@ -180,8 +182,91 @@ def test_a_path_that_does_not_fit_the_audio_is_not_acted_on(rec, monkeypatch):
     assert rec.aligns(rec._dithered(audio, rec.dither), 'hand perform a spherical grasp')
     # the search forced other words onto the grammar: the forced alignment fails (a coarse
     # check: close rivals such as 'hand do a hook grasp' do align to this audio)
+    monkeypatch.setattr(rec, 'min_keyword_s', 0.0)  # made-up paths have no segments
     for heard in ['hand open hand', 'hand power down the hand', 'hand no a pinch grasp']:
         monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
         result = rec.recognize(audio)
         assert not result.accepted and result.text == '', (heard, result)
         assert result.reason.startswith('not aligned'), result.reason
+
+
+def test_a_keyword_squeezed_into_a_few_frames_is_no_keyword(rec, monkeypatch):
+    # the search forced "hand" onto the start of "perform a spherical grasp" (no keyword
+    # said) in 0.11-0.14 s; a spoken "hand" lasts about 0.3 s or more
+    audio = synthesise('hand, perform a spherical grasp', 'en-us', 175)
+    assert rec.recognize(audio).accepted
+    assert rec.keyword_seconds() >= MIN_KEYWORD_S > 0.1
+    monkeypatch.setattr(rec, 'aligner', None)
+    for kw_end, accepted in [(52, False), (75, True)]:
+        segs = [('<sil>', 0, 40), ('hand', 41, kw_end), ('perform', kw_end + 1, 120),
+                ('a', 121, 130), ('spherical', 131, 180), ('grasp', 181, 220)]
+
+        def decode(_audio, _decoder=None, segs=segs):
+            rec.last_seg = segs
+            return 'hand perform a spherical grasp'
+        monkeypatch.setattr(rec, '_decode', decode)
+        result = rec.recognize(audio)
+        assert rec.keyword_seconds() == pytest.approx((kw_end - 40) / 100.0)
+        assert result.accepted is accepted and result.keyword is accepted, result
+        if not accepted:
+            assert result.reason.startswith('no keyword') and result.text == ''
+    rec.last_seg = [('<sil>', 0, 40), ('open', 41, 90)]
+    assert rec.keyword_seconds() == 0.0
+
+
+def test_a_partial_path_ending_in_a_verb_is_not_acted_on(rec, monkeypatch):
+    # "hand, pass me the salt" came back as the partial path "hand not fingers open": it
+    # parses (S -> INTJ VP, VP -> VB), but the voice grammar has no bare "open"
+    audio = synthesise('hand, pass me the salt', 'en-us', 160)
+    monkeypatch.setattr(rec, 'aligner', None)
+    monkeypatch.setattr(rec, 'min_keyword_s', 0.0)
+    for heard, accepted in [('hand not fingers open', False), ('hand please release', False),
+                            ('hand no stop', True), ('hand power down', True),
+                            ('hand no open the hand', True)]:
+        monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
+        result = rec.recognize(audio)
+        assert result.accepted is accepted, (heard, result)
+        if not accepted:
+            assert 'ends in a verb' in result.reason
+
+
+def test_retry_decoders_take_their_own_language_weight():
+    rec = SpeechRecognizer(keyword='hand')
+    assert [d.config['lw'] for _, d in rec.retry] == [10.0, 10.0, 6.5]
+    assert rec.retry[2][1].config['wip'] == pytest.approx(0.65)
+    assert rec.retry[1][1].config['topn'] == 8 and rec.decoder.config['lw'] == 10.0
+    assert rec.retry[0][0] == 60.0 and rec.retry[0][1] is rec.decoder
+
+
+def test_accept_refuses_a_command_and_the_utterance_is_retried(monkeypatch):
+    asked = []
+
+    def accept(text):
+        asked.append(text)
+        return False
+    rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0},), accept=accept)
+    result = rec.recognize(synthesise('hand, perform a pinch grasp', 'en-us', 160))
+    assert not result.accepted and result.text == '' and result.reason.startswith('not a command')
+    assert len(asked) == 2 and all(t.endswith('pinch grasp') for t in asked), asked
+    rec.accept = lambda text: 'pinch' in text
+    assert rec.recognize(synthesise('hand, perform a pinch grasp', 'en-us', 160)).accepted
+
+
+def test_retry_empty_decodes_a_path_less_utterance_again(monkeypatch):
+    rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0},), retry_empty=True,
+                           check_alignment=False, min_keyword_s=0.0)
+    answers = iter(['', 'hand open hand'])
+    monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None: next(answers))
+    result = rec.recognize(synthesise('hand, open hand', 'en-us', 160))
+    assert result.accepted and result.text == 'open hand'
+
+
+def test_voice_heads_and_pronunciations_options():
+    rec = SpeechRecognizer(keyword='hand', heads=VOICE_HEADS, pronunciations=PRONUNCIATIONS,
+                           retry=())
+    assert '<NP> = (<DT> <JJ> (grasp | grip))' in rec.jsgf
+    assert rec.extra_prons['grasp'] == ['G R AA S P']
+    result = rec.recognize(synthesise('hand, perform a spherical grasp', 'en-us', 160))
+    assert result.accepted and result.text.endswith('spherical grasp'), result
+    result = rec.recognize(synthesise('hand, stop', 'en-us', 130))
+    assert result.accepted and result.text == 'stop'
