@@ -29,7 +29,7 @@ import numpy as np
 from amph_language.dcg import load_corpus
 from amph_language.nlu import Understander
 from amph_language.parser import normalise
-from amph_language.speech import add_noise, SpeechRecognizer
+from amph_language.speech import add_noise, SpeechRecognizer, VOICE_HEADS
 from amph_language.synth import synthesise
 from benchlib import machine, save_figure, write_json
 
@@ -288,6 +288,11 @@ def main(argv=None):
                          '(e.g. \'{"lw": 6.5, "wip": 0.65}\'; "dither" too) understands the '
                          'same command in the audio after the keyword; printed beside the '
                          'current recogniser (same utterances)')
+    ap.add_argument('--recognizer', default='{}', metavar='JSON',
+                    help='options of the recogniser under test, e.g. \'{"retry_empty": true}\','
+                         ' \'{"pronunciations": "pronunciations.txt"}\', \'{"heads": "voice"}\''
+                         ' (speech.VOICE_HEADS), \'{"min_keyword_s": 0}\': the alternatives '
+                         'src/amph_language/README.md lists as measured and not adopted')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -302,7 +307,16 @@ def main(argv=None):
     load_start = list(os.getloadavg())
     nlu = Understander()
     t0 = time.perf_counter()
-    rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None)
+    try:
+        options = json.loads(args.recognizer)
+        if not isinstance(options, dict):
+            raise ValueError('not a JSON object')
+    except ValueError as exc:
+        ap.error(f'--recognizer: expected a JSON object of SpeechRecognizer options ({exc})')
+    if options.get('heads') == 'voice':
+        options['heads'] = VOICE_HEADS
+    rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None,
+                           **options)
     second = None
     if args.agree:
         second = SpeechRecognizer(keyword='', **json.loads(args.agree))
@@ -414,12 +428,13 @@ def main(argv=None):
               f"out-of-grammar speech acted {agree['oog_speech_actions']}, "
               f"{agree['speech_x_real_time']:.1f}x real time")
     out = {'machine': machine(),
-           'paper': PAPER, 'set': args.set, 'conditions': conditions, 'summary': summary,
+           'paper': PAPER, 'set': args.set, 'recognizer_options': json.loads(args.recognizer),
+           'conditions': conditions, 'summary': summary,
            'diagnosis': diag, 'agreement': agree,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
     write_json(out, args.out)
-    if not args.quick and args.set == 'held-out':
+    if not args.quick and args.set == 'held-out' and not options:   # the default only
         png = os.path.join(TOP, 'docs', 'img', 'language_table1.png')
         plot(out, png)
         print(f'wrote {png}')
