@@ -27,6 +27,8 @@ def main(argv=None):
     except ValueError as exc:
         print(f'classify: {exc}', file=sys.stderr)
         return 2
+    if info.warning:
+        print(f'classify: warning: {args.model}: {info.warning}', file=sys.stderr)
     clf = GraspClassifier(model, info.architecture, info.version, info.calibrated)
     for path, img in zip(args.images, images):
         pred = clf.predict(img)

@@ -125,3 +125,17 @@ def test_adapting_an_older_model_keeps_its_preprocessing(tmp_path):
     assert model_from_bytes(adapted.data)[1].preprocessing == LEGACY_PREPROCESSING
     full = engine.full()
     assert model_from_bytes(full.data)[1].preprocessing == PREPROCESSING
+
+
+def test_classify_warns_once_about_an_older_file_and_classifies(tmp_path, capsys):
+    from amph_perception import classify_cli
+    from amph_perception.vision.preprocess import encode_png
+    torch.manual_seed(0)
+    model_path = tmp_path / 'old.safetensors'
+    model_path.write_bytes(_file(build_model('cnn').eval()))
+    image = tmp_path / 'scene.png'
+    image.write_bytes(encode_png(_scene(1)))
+    assert classify_cli.main(['--model', str(model_path), str(image), '--json']) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)['grasp'] in GRASPS
+    assert err.count('\n') == 1 and 'warning' in err and LEGACY_PREPROCESSING in err

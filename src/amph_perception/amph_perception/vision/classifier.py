@@ -7,8 +7,9 @@ from amph_common import GRASPS
 import numpy as np
 import torch
 
-from amph_perception.vision.model_io import model_from_bytes, preprocessing_of
-from amph_perception.vision.preprocess import PREPROCESSING, preprocess, preprocess_batch
+from amph_perception.vision.model_io import (model_from_bytes, preprocessing_note,
+                                             preprocessing_of)
+from amph_perception.vision.preprocess import preprocess, preprocess_batch
 
 
 @dataclass
@@ -46,9 +47,9 @@ class GraspClassifier:
         """Return a one-line description for logs: version, architecture, calibration."""
         cal = (f'temperature {self.temperature:.3g}' if self.calibrated else
                'uncalibrated: the file predates calibration, posteriors are raw softmax')
-        if self.preprocessing != PREPROCESSING:
-            cal += (f'; WARNING: older preprocessing {self.preprocessing!r} (no auto-exposure), '
-                    f'applied to it; retrain for {PREPROCESSING!r}')
+        note = preprocessing_note(self.preprocessing)
+        if note:
+            cal += f'; WARNING: {note}'
         return f'{self.version} ({self.architecture}, {cal})'
 
     @classmethod

@@ -49,11 +49,16 @@ class ModelInfo:
         notes = []
         if not self.calibrated:
             notes.append('uncalibrated (the file predates calibration)')
-        if self.preprocessing != PREPROCESSING:
-            notes.append(f'trained with the older preprocessing {self.preprocessing!r} '
-                         f'(no auto-exposure), which is applied to it; retrain to use '
-                         f'{PREPROCESSING!r}')
-        return '; '.join(notes)
+        notes.append(preprocessing_note(self.preprocessing))
+        return '; '.join(n for n in notes if n)
+
+
+def preprocessing_note(preprocessing):
+    """Return a one-line note about a network trained with an older preprocessing, or ''."""
+    if preprocessing == PREPROCESSING:
+        return ''
+    return (f'trained with the older preprocessing {preprocessing!r} (no auto-exposure), '
+            f'which is applied to it; retrain to use {PREPROCESSING!r}')
 
 
 def preprocessing_of(model):
