@@ -14,7 +14,6 @@ import time
 from amph_common.node_main import run_node
 from amph_msgs.msg import HandCommand, HandStatus
 from amph_msgs.srv import PlaceObject
-import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
@@ -48,24 +47,6 @@ def validate_setpoints(names, positions, limits):
             raise ValueError(f'setpoint {value:.3f} for {name} is outside [{low}, {high}]')
         out[name] = float(value)
     return out
-
-
-def aimed_rotation(rot, towards, fraction):
-    """Return the camera rotation `rot` turned `fraction` of the way to look along `towards`.
-
-    rot's columns are the optical axis (x), image left (y) and image up (z); the turned
-    camera keeps its up as close to the old one as it can. fraction 0: rot unchanged.
-    """
-    rot = np.asarray(rot, dtype=float)
-    towards = np.asarray(towards, dtype=float)
-    norm = np.linalg.norm(towards)
-    if not (fraction > 0 and norm > 1e-9):
-        return rot
-    x = (1.0 - fraction) * rot[:, 0] + fraction * towards / norm
-    x /= np.linalg.norm(x)
-    z = rot[:, 2] - (rot[:, 2] @ x) * x
-    z /= np.linalg.norm(z)
-    return np.stack([x, np.cross(z, x), z], axis=1)
 
 
 class SimulatorNode(Node):
@@ -268,11 +249,7 @@ class SimulatorNode(Node):
                        'frame(s) skipped so far', period=10.0)
             return
         self._skipped_last = False
-        eye, rot = self.world.camera_pose()
-        target = self.world.object_position()
-        if target is not None and max(abs(v) for v in self.world.model.setpoints.values()) \
-                < 0.05:
-            rot = aimed_rotation(rot, np.array(target) - eye, self.aim)
+        eye, rot = self.world.aimed_camera_pose(self.aim)
         image = self.world.render(self.width, self.height, eye=eye, rot=rot)
         msg = Image(height=self.height, width=self.width, encoding='rgb8', is_bigendian=0,
                     step=self.width * 3, data=image.tobytes())

@@ -103,6 +103,24 @@ def vhacd(obj_in, obj_out):
         os.remove(log)
 
 
+def aimed_rotation(rot, towards, fraction):
+    """Return the camera rotation `rot` turned `fraction` of the way to look along `towards`.
+
+    rot's columns are the optical axis (x), image left (y) and image up (z); the turned
+    camera keeps its up as close to the old one as it can. fraction 0: rot unchanged.
+    """
+    rot = np.asarray(rot, dtype=float)
+    towards = np.asarray(towards, dtype=float)
+    norm = np.linalg.norm(towards)
+    if not (fraction > 0 and norm > 1e-9):
+        return rot
+    x = (1.0 - fraction) * rot[:, 0] + fraction * towards / norm
+    x /= np.linalg.norm(x)
+    z = rot[:, 2] - (rot[:, 2] @ x) * x
+    z /= np.linalg.norm(z)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
 class World:
     """One PyBullet client with the hand, the stand and at most one object."""
 
@@ -378,6 +396,18 @@ class World:
                                 computeForwardKinematics=True, physicsClientId=self.client)
         rot = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         return np.array(state[4]), rot
+
+    def aimed_camera_pose(self, fraction):
+        """Return the palm camera's pose, turned towards the object while the hand is open.
+
+        Turned `fraction` of the way (aimed_rotation) while every setpoint is under 0.05
+        rad, as a wearer points the palm at what they reach for; else camera_pose().
+        """
+        eye, rot = self.camera_pose()
+        target = self.object_position()
+        if target is not None and max(abs(v) for v in self.model.setpoints.values()) < 0.05:
+            rot = aimed_rotation(rot, np.array(target) - eye, fraction)
+        return eye, rot
 
     def render(self, width, height, light=None, eye=None, rot=None):
         """Return the palm camera's RGB image (height x width x 3 uint8).

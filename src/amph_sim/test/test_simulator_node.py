@@ -19,7 +19,8 @@ from std_srvs.srv import Trigger
 
 from amph_control.postures import MOTOR_NAMES
 
-from amph_sim.simulator_node import aimed_rotation, SimulatorNode, validate_setpoints
+from amph_sim.simulator_node import SimulatorNode, validate_setpoints
+from amph_sim.world import aimed_rotation
 
 
 class Probe(Node):
