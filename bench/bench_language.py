@@ -291,7 +291,8 @@ def main(argv=None):
     ap.add_argument('--recognizer', default='{}', metavar='JSON',
                     help='options of the recogniser under test, e.g. \'{"retry_empty": true}\','
                          ' \'{"pronunciations": "pronunciations.txt"}\', \'{"heads": "voice"}\''
-                         ' (speech.VOICE_HEADS), \'{"min_keyword_s": 0}\': the alternatives '
+                         ' (speech.VOICE_HEADS), \'{"accept": "nlu"}\' (act only on what the '
+                         'NLU grounds), \'{"min_keyword_s": 0}\': the alternatives '
                          'src/amph_language/README.md lists as measured and not adopted')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
@@ -315,6 +316,8 @@ def main(argv=None):
         ap.error(f'--recognizer: expected a JSON object of SpeechRecognizer options ({exc})')
     if options.get('heads') == 'voice':
         options['heads'] = VOICE_HEADS
+    if options.get('accept') == 'nlu':          # act only on text the NLU grounds
+        options['accept'] = lambda text: nlu.understand(text).action is not None
     rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None,
                            **options)
     second = None
