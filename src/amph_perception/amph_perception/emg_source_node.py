@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 
 from amph_perception.emg.dataset import default_data_dir
-from amph_perception.emg.stream import stream_qos
+from amph_perception.emg.ros_convert import stream_qos
 from amph_perception.emg.sources import (ChunkPacer, MYO_SAMPLES_PER_PACKET, MyoSource,
                                          ReplaySource, SyntheticSource)
 

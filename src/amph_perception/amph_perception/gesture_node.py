@@ -26,8 +26,8 @@ from rclpy.qos import QoSProfile
 from amph_perception.emg.calibration import CalibrationRoutine
 from amph_perception.emg.classifier import DEFAULT_FEATURES, GestureModel
 from amph_perception.emg.dataset import default_data_dir, load_recordings
-from amph_perception.emg.stream import (GestureTracker, parse_command_map, StreamDecoder,
-                                        stream_qos)
+from amph_perception.emg.ros_convert import stream_qos
+from amph_perception.emg.stream import GestureTracker, parse_command_map, StreamDecoder
 
 
 def train_default(data_dir, reps, config):
