@@ -63,6 +63,10 @@ def _share_dir(package):
 
 def load_system(path=None):
     """Parse the system file into a list of raw node mappings."""
+    return _read_system(path)[0]
+
+
+def _read_system(path):
     path = path or default_system_file()
     try:
         with open(path, encoding='utf-8') as stream:
@@ -85,7 +89,16 @@ def load_system(path=None):
         for mode in entry.get('modes', MODES):
             if mode not in MODES:
                 raise PlanError(f'{path}: node {entry["name"]}: unknown mode {mode!r}')
-    return nodes
+    clocks = data.get('clock') or {}
+    if not isinstance(clocks, dict):
+        raise PlanError(f'{path}: "clock" must map a mode to a node name')
+    for mode, name in clocks.items():
+        if mode not in MODES:
+            raise PlanError(f'{path}: clock: unknown mode {mode!r}')
+        source = next((e for e in nodes if e['name'] == name), None)
+        if source is None or mode not in source.get('modes', MODES):
+            raise PlanError(f'{path}: clock: {mode}: {name!r} is not a node of that mode')
+    return nodes, clocks
 
 
 def plan(mode='sim', include_optional=(), only=None, overrides=None, path=None,
@@ -93,14 +106,21 @@ def plan(mode='sim', include_optional=(), only=None, overrides=None, path=None,
     """Return the NodeEntry list for `mode`.
 
     include_optional: names of optional nodes to start (e.g. {'gui'}); only: restrict to
-    these node names; overrides: {node_name: {param: value}} applied last.
+    these node names; overrides: {node_name: {param: value}} applied last. When the system
+    file names a clock node for the mode, it gets publish_clock: true and every other node
+    use_sim_time: true (before the node's own parameters, which may say otherwise), unless
+    `only` leaves the clock node out.
     """
     if mode not in MODES:
         raise PlanError(f'unknown mode {mode!r}; valid modes: {", ".join(MODES)}')
     overrides = overrides or {}
     entries = []
     known = set()
-    for raw in load_system(path):
+    nodes, clocks = _read_system(path)
+    clock = clocks.get(mode)
+    if only is not None and clock not in only:
+        clock = None                   # the clock's node is not started: wall clock for all
+    for raw in nodes:
         known.add(raw['name'])
         if mode not in raw.get('modes', MODES):
             continue
@@ -110,6 +130,8 @@ def plan(mode='sim', include_optional=(), only=None, overrides=None, path=None,
                 only is not None and raw['name'] in only):
             continue
         params = {}
+        if clock:
+            params['publish_clock' if raw['name'] == clock else 'use_sim_time'] = True
         inline = raw.get('parameters') or {}
         for key, value in inline.items():
             if key in MODES:

@@ -6,6 +6,13 @@
 # keys of its params file match), modes it runs in (sim, real),
 # params (files in <package>/config/, resolved in the package's share directory) and
 # parameters (inline overrides, optionally per mode), optional: true (only with --gui etc.).
+#
+# clock: per mode, the node whose /clock every other node of that mode runs on. In simulation
+# the simulator publishes its physics time (publish_clock) and the others get use_sim_time,
+# so when the physics lags on a busy machine the controller's ramps and timeouts and the
+# prediction ages slow down with it. On the real hand every node uses the wall clock.
+clock:
+  sim: simulator
 nodes:
   - name: simulator
     package: amph_sim

@@ -40,7 +40,39 @@ def test_real_plan_drives_the_hand_instead_of_the_simulator():
     emg = next(e for e in plan('real') if e.name == 'emg_source')
     assert emg.parameters == {'source': 'myo'}
     emg_sim = next(e for e in plan('sim') if e.name == 'emg_source')
-    assert emg_sim.parameters == {'source': 'replay'}
+    assert emg_sim.parameters == {'use_sim_time': True, 'source': 'replay'}
+
+
+def test_in_simulation_every_node_runs_on_the_simulators_clock():
+    sim = plan('sim', include_optional={'gui'})
+    for entry in sim:
+        if entry.name == 'simulator':
+            assert entry.parameters.get('publish_clock') is True
+            assert 'use_sim_time' not in entry.parameters
+        else:
+            assert entry.parameters.get('use_sim_time') is True, entry.name
+    for entry in plan('real', include_optional={'gui'}):
+        assert 'use_sim_time' not in entry.parameters
+        assert 'publish_clock' not in entry.parameters
+    alone = plan('sim', only={'hand_controller', 'nlu'})     # no simulator: no /clock
+    assert all('use_sim_time' not in e.parameters for e in alone)
+    hand = plan('sim', only={'hand_controller', 'simulator'},
+                overrides={'hand_controller': {'use_sim_time': False}})[1]
+    assert hand.parameters == {'use_sim_time': False}
+    assert '-p' in hand.ros_args() and 'use_sim_time:=false' in hand.ros_args()
+
+
+def test_a_clock_that_is_not_a_node_of_its_mode_is_a_one_line_error(tmp_path):
+    path = tmp_path / 'system.yaml'
+    path.write_text('clock: {real: simulator}\nnodes:\n'
+                    '  - {name: simulator, package: amph_sim, executable: simulator, '
+                    'modes: [sim]}\n')
+    with pytest.raises(PlanError, match="clock: real: 'simulator' is not a node"):
+        plan('sim', path=str(path))
+    path.write_text('clock: [simulator]\nnodes:\n'
+                    '  - {name: simulator, package: amph_sim, executable: simulator}\n')
+    with pytest.raises(PlanError, match='"clock" must map'):
+        plan('sim', path=str(path))
 
 
 def test_launch_file_starts_exactly_the_bringup_plan():

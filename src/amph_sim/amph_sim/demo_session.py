@@ -220,9 +220,14 @@ class Driver:
         from std_msgs.msg import Int16MultiArray
         from std_srvs.srv import Trigger
 
+        from rclpy.parameter import Parameter
+
         self.rclpy = rclpy
         rclpy.init()
-        self.node = Node('demo_session')
+        # on the simulator's /clock, as the sim-mode nodes are (config/system.yaml): the
+        # frames' stamps, the EMG stamps and "now" are all physics time
+        self.node = Node('demo_session', parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.EmgSamples = EmgSamples
         self.Int16MultiArray = Int16MultiArray
         self.Retrain = Retrain

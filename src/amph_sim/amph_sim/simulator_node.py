@@ -6,6 +6,12 @@ once) and /hand/status (motors_enabled=false disables them); publishes /hand/mot
 /sim/place_object offers objects and /sim/check_hold judges the hand as grasp_trial does
 (amph_sim.trial.offer, check_hold). Physics runs in real time at `physics_rate_hz`,
 headless unless `gui` is true.
+
+With `publish_clock` the simulator is the system's clock: it publishes its physics time on
+/clock and stamps everything it publishes with it, and the other nodes run with
+use_sim_time (the sim mode of config/system.yaml does this). When the physics falls behind
+the wall clock on a busy machine, the controller's ramps and timeouts, the prediction ages
+and the demo's waits then slow down with it instead of out-running the fingers.
 """
 
 import math
@@ -16,7 +22,9 @@ from amph_msgs.msg import HandCommand, HandStatus
 from amph_msgs.srv import PlaceObject
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.time import Time
 from rcl_interfaces.msg import ParameterDescriptor
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -85,6 +93,13 @@ class SimulatorNode(Node):
         friction = bool(param('hinge_friction', True,
                               'model the finger hinges\' friction (costs a third of the '
                               'step; the dice pinch needs it)'))
+        self.publish_clock = bool(param(
+            'publish_clock', False, 'publish the physics time on /clock and stamp every '
+            'message with it, for nodes running with use_sim_time (the sim mode of '
+            'config/system.yaml sets this)'))
+        if self.publish_clock and self.get_parameter('use_sim_time').value:
+            raise ValueError('publish_clock: the simulator is the clock; it cannot itself '
+                             'run with use_sim_time')
         if not (self.rate > 0 and self.width > 0 and self.height > 0 and self.speed > 0):
             raise ValueError('physics_rate_hz, camera size and real_time_factor must be > 0')
         if not (0.0 <= self.aim <= 1.0):
@@ -107,6 +122,8 @@ class SimulatorNode(Node):
                                                qos_profile_sensor_data)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_object = self.create_publisher(String, '/sim/object', latched)
+        if self.publish_clock:       # as rclpy's TimeSource subscribes to it
+            self.pub_clock = self.create_publisher(Clock, '/clock', QoSProfile(depth=1))
         self.create_subscription(JointState, '/hand/setpoints', self._on_setpoints,
                                  qos_profile_sensor_data)
         self.create_subscription(HandCommand, '/hand/command', self._on_command,
@@ -209,6 +226,7 @@ class SimulatorNode(Node):
     def _resync(self):
         self._start_wall = time.monotonic()
         self._start_sim = self.world.sim_time
+        self._publish_clock()           # placing or judging ran physics: time moved on
 
     # ---------------------------------------------------------- outputs
     def _on_physics(self):
@@ -220,14 +238,25 @@ class SimulatorNode(Node):
             steps = int(0.1 * self.rate)
         if steps > 0:
             self.world.step(steps)
+            self._publish_clock()
         # physics first: a frame is rendered only while the physics keeps up with the clock
         self._behind = steps > self._frame_steps
+
+    def stamp(self):
+        """Return the stamp for outgoing messages: physics time with publish_clock, else now."""
+        if self.publish_clock:
+            return Time(nanoseconds=int(round(self.world.sim_time * 1e9))).to_msg()
+        return self.get_clock().now().to_msg()
+
+    def _publish_clock(self):
+        if self.publish_clock:
+            self.pub_clock.publish(Clock(clock=self.stamp()))
 
     def _publish_object(self):
         self.pub_object.publish(String(data=self.world.object_name))
 
     def _publish_states(self):
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.stamp()
         positions, velocities, duties = self.world.motor_states()
         motors = JointState(name=list(MOTOR_NAMES), position=positions, velocity=velocities,
                             effort=duties)
@@ -253,7 +282,7 @@ class SimulatorNode(Node):
         image = self.world.render(self.width, self.height, eye=eye, rot=rot)
         msg = Image(height=self.height, width=self.width, encoding='rgb8', is_bigendian=0,
                     step=self.width * 3, data=image.tobytes())
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self.stamp()
         msg.header.frame_id = 'palm_camera'
         self.pub_image.publish(msg)
         self.frames += 1

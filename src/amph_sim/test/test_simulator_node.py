@@ -254,3 +254,52 @@ def test_camera_frames_give_way_to_physics_that_fell_behind():
         viewer.destroy_node()
         sim.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def test_publish_clock_makes_the_physics_time_the_systems_clock():
+    from rosgraph_msgs.msg import Clock
+    context = Context()
+    rclpy.init(context=context)
+    sim = SimulatorNode(context=context, parameter_overrides=[
+        Parameter('camera_width', value=80), Parameter('camera_height', value=60),
+        Parameter('camera_fps', value=20.0), Parameter('publish_clock', value=True),
+        Parameter('real_time_factor', value=0.5)])     # physics at half the wall clock
+    follower = Node('follower', context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=True)])
+    clocks, stamps = [], []
+    follower.create_subscription(Clock, '/clock', lambda m: clocks.append(
+        m.clock.sec + 1e-9 * m.clock.nanosec), QoSProfile(depth=50))
+    follower.create_subscription(Image, '/camera/image_raw', lambda m: stamps.append(
+        m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), qos_profile_sensor_data)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(sim)
+    executor.add_node(follower)
+    try:
+        wall = time.monotonic()
+        while time.monotonic() - wall < 2.0:
+            executor.spin_once(timeout_sec=0.01)
+        assert len(clocks) > 20 and stamps
+        assert all(b >= a for a, b in zip(clocks, clocks[1:])), 'time never runs backwards'
+        assert 0.6 < clocks[-1] < 1.4, 'physics time, at half the wall clock'
+        assert abs(clocks[-1] - sim.world.sim_time) < 0.02   # the latest tick may be queued
+        assert all(0 < s <= clocks[-1] + 1e-9 for s in stamps), 'frames in physics time'
+        now = follower.get_clock().now().nanoseconds * 1e-9
+        assert abs(now - clocks[-1]) < 0.05, 'a use_sim_time node follows the physics'
+        before = sim.world.sim_time
+        sim.place('062_dice', False, 0)                # the offer rests the dice in physics
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+        assert clocks[-1] > before + 0.05 and abs(clocks[-1] - sim.world.sim_time) < 0.02
+    finally:
+        executor.shutdown()
+        follower.destroy_node()
+        sim.destroy_node()
+        rclpy.shutdown(context=context)
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(ValueError, match='the simulator is the clock'):
+            SimulatorNode(context=context, parameter_overrides=[
+                Parameter('publish_clock', value=True), Parameter('use_sim_time', value=True)])
+    finally:
+        rclpy.shutdown(context=context)
