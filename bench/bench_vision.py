@@ -250,14 +250,21 @@ def _child(task, arch, payload, queue):
     torch.set_num_threads(payload['threads'])
     from amph_perception.vision.classifier import GraspClassifier
     from amph_perception.vision.models import build_model
+    from amph_perception.vision.preprocess import channels_of, PREPROCESSING
     from amph_perception.vision.trainer import adapt, adapt_recipe_for, recipe_for, train_default
     data = np.load(payload['npz'])
+    prep = payload.get('preprocessing') or PREPROCESSING
+    channels = channels_of(prep) if arch == 'cnn' else 3
     x, y = data['x'], data['y']
     base = _peak_rss_mb()
     cpu0 = time.process_time()
     out = {}
     if task == 'infer':
-        clf = GraspClassifier(build_model(arch), arch)
+        net = build_model(arch, channels)
+        net.preprocessing = prep
+        if payload.get('no_flip'):  # one view: the cost of the mirror's second image
+            net.flip_average = False
+        clf = GraspClassifier(net, arch)
         img = data['frame']
         for _ in range(20):
             clf.predict(img)
@@ -281,7 +288,7 @@ def _child(task, arch, payload, queue):
                'trained_on': int(len(y) - round(0.25 * len(y))), 'epochs': recipe.epochs,
                'recipe': payload.get('recipe', 'current')}
     elif task == 'adapt':
-        model = build_model(arch).eval()
+        model = build_model(arch, channels).eval()
         n = payload['newest']
         t0 = time.perf_counter()
         adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], adapt_recipe_for(arch))
@@ -362,6 +369,8 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--validate', type=int, default=0, metavar='K',
                         help='K-fold validation on --data only (no --test, no speed)')
+    parser.add_argument('--speed-all', action='store_true',
+                        help='also measure speed and memory of NAME:PREPROCESSING entries')
     parser.add_argument('--speed-only', action='store_true',
                         help='re-measure speed and memory only, keep the curves of --out')
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'vision.json'))
@@ -419,17 +428,30 @@ def main(argv=None):
     npz = os.path.join(TOP, 'out', 'bench', 'vision_inputs.npz')
     os.makedirs(os.path.dirname(npz), exist_ok=True)
     np.savez(npz, x=x, y=y, frame=images[0])
-    for arch in (a for spec, a, prep in specs if not prep):
-        print(f'{arch}: speed and memory', flush=True)
-        result['speed'][arch] = {
-            'inference_1_thread': measure('infer', arch, {'npz': npz, 'threads': 1,
-                                                          'frames': 300}),
-            'full_retrain_1_thread': measure('train', arch, {'npz': npz, 'threads': 1}),
-            'full_retrain_1_thread_previous': measure('train', arch, {
-                'npz': npz, 'threads': 1, 'recipe': 'previous'}),
-            'full_retrain_2_threads': measure('train', arch, {'npz': npz, 'threads': 2}),
-            'fast_adapt_1_thread': measure('adapt', arch, {'npz': npz, 'threads': 1,
-                                                           'newest': args.step})}
+    for spec, arch, prep in specs:
+        if prep and not args.speed_all:
+            continue
+        spec_npz = npz
+        if prep and prep != PREPROCESSING:
+            spec_npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{prep}.npz')
+            np.savez(spec_npz, x=inputs[prep][0], y=y, frame=images[0])
+        print(f'{spec}: speed and memory', flush=True)
+
+        def run(task, **extra):
+            return measure(task, arch, dict({'npz': spec_npz, 'threads': 1,
+                                             'preprocessing': prep or PREPROCESSING}, **extra))
+        sp = result['speed'][spec] = {
+            'preprocessing': prep or PREPROCESSING,
+            'inference_1_thread': run('infer', frames=300),
+            'full_retrain_1_thread': run('train'),
+            'fast_adapt_1_thread': run('adapt', newest=args.step)}
+        if arch == 'cnn':  # the mirror view is a batch of 2: its cost against 1 image
+            sp['inference_1_thread_no_flip'] = run('infer', frames=300, no_flip=True)
+        if not prep:
+            sp['full_retrain_1_thread_previous'] = run('train', recipe='previous')
+            sp['full_retrain_2_threads'] = run('train', threads=2)
+        if spec_npz != npz:
+            os.unlink(spec_npz)
     result['speed']['idle_process'] = measure('idle', 'cnn', {'npz': npz, 'threads': 1})
     os.unlink(npz)
     result['machine']['load_average_at_end'] = os.getloadavg()
@@ -500,6 +522,11 @@ def print_table(result):
                   f'(CPU {prev["cpu_s"]:.1f} s); current on 2 threads: {two["seconds"]:.1f} s '
                   f'(CPU {two["cpu_s"]:.1f} s); trained on {tr.get("trained_on", "?")} '
                   f'(25 % held out for calibration and metrics), {tr["epochs"]} epochs')
+        nf = sp.get('inference_1_thread_no_flip')
+        if nf:
+            print(f'  {"":9s} inference without the mirror view (batch of 1, not 2): '
+                  f'{nf["median_ms"]:.2f} ms/frame (thread CPU {nf["cpu_median_ms"]:.2f}) '
+                  f'against {inf["median_ms"]:.2f} (thread CPU {inf["cpu_median_ms"]:.2f})')
         print(f'  {"":9s} adaptation steps in the experiment: '
               + ', '.join(f'{t:.2f}' for t in result['models'][arch]['adapt_s']) + ' s')
     for arch, curve in result['models'].items():

@@ -20,7 +20,8 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
 from amph_perception.vision.models import ARCHITECTURES, build_model
-from amph_perception.vision.preprocess import (check_preprocessing, LEGACY_PREPROCESSING,
+from amph_perception.vision.preprocess import (CENTRE_PREPROCESSING, channels_of,
+                                               check_preprocessing, LEGACY_PREPROCESSING,
                                                PREPROCESSING)
 
 FORMAT = 'amph-grasp-model-1'
@@ -53,17 +54,39 @@ class ModelInfo:
         return '; '.join(n for n in notes if n)
 
 
+#: What an older preprocessing lacks, for the note.
+_LACKS = {LEGACY_PREPROCESSING: 'no auto-exposure', 'exposure-1': 'no centre view'}
+
+
 def preprocessing_note(preprocessing):
-    """Return a one-line note about a network trained with an older preprocessing, or ''."""
+    """Return a one-line note about a network trained with another preprocessing, or ''."""
     if preprocessing == PREPROCESSING:
         return ''
-    return (f'trained with the older preprocessing {preprocessing!r} (no auto-exposure), '
-            f'which is applied to it; retrain to use {PREPROCESSING!r}')
+    lacks = _LACKS.get(preprocessing)
+    kind = f'older preprocessing {preprocessing!r} ({lacks})' if lacks else (
+        f'preprocessing {preprocessing!r}')
+    return f'trained with the {kind}, which is applied to it; retrain to use {PREPROCESSING!r}'
+
+
+def input_channels(model):
+    """Return the input channel count a network needs, or None if it reads any (the MLP)."""
+    n = getattr(model, 'in_channels', None)
+    return None if n is None else int(n)
 
 
 def preprocessing_of(model):
-    """Return the preprocessing a network was trained with (the current one if unset)."""
-    return getattr(model, 'preprocessing', PREPROCESSING)
+    """Return the preprocessing a network was trained with.
+
+    Unset (a network not loaded from a file): the current one, or the auto-exposed one of
+    the network's input channel count when the current one does not fit it.
+    """
+    method = getattr(model, 'preprocessing', None)
+    if method is not None:
+        return method
+    need = input_channels(model)
+    if need in (None, channels_of(PREPROCESSING)):
+        return PREPROCESSING
+    return CENTRE_PREPROCESSING if need == channels_of(CENTRE_PREPROCESSING) else 'exposure-1'
 
 
 def model_to_bytes(model, info):
@@ -74,6 +97,10 @@ def model_to_bytes(model, info):
     """
     temperature = getattr(model, 'temperature', info.temperature)
     preprocessing = check_preprocessing(getattr(model, 'preprocessing', info.preprocessing))
+    if input_channels(model) not in (None, channels_of(preprocessing)):
+        raise ValueError(f'a network of {input_channels(model)} input channels cannot be '
+                         f'stored as trained with {preprocessing!r} '
+                         f'({channels_of(preprocessing)} channels)')
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
     meta = {'format': FORMAT, 'architecture': info.architecture, 'version': info.version,
             'class_names': json.dumps(list(info.class_names)),
@@ -143,7 +170,7 @@ def model_from_bytes(data):
         tensors = st_load(data)
     except Exception as exc:  # safetensors raises its own error types
         raise ValueError(f'corrupt safetensors data: {exc}') from None
-    model = build_model(arch)
+    model = build_model(arch, channels_of(preprocessing) if arch == 'cnn' else 3)
     try:
         model.load_state_dict(tensors, strict=True)
     except RuntimeError as exc:

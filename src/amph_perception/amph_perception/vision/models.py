@@ -3,16 +3,23 @@
 import torch
 from torch import nn
 
-from amph_perception.vision.preprocess import HEIGHT, WIDTH
+from amph_perception.vision.preprocess import channels_of, HEIGHT, PREPROCESSING, WIDTH
 
 NUM_CLASSES = 6
 
 
 class PaperMLP(nn.Module):
-    """Esponda & Howard (2018): 80x60 RGB vectorised -> 300 -> 50 -> 6 posteriors."""
+    """Esponda & Howard (2018): 80x60 RGB vectorised -> 300 -> 50 -> 6 posteriors.
 
-    def __init__(self, num_classes=NUM_CLASSES):
-        """Build the three fully connected layers (tanh hidden units)."""
+    It reads the first three input channels only: the 80x60 full view, whatever the
+    preprocessing (a centre view, when there is one, follows as channels 3-5).
+    """
+
+    def __init__(self, num_classes=NUM_CLASSES, in_channels=3):
+        """Build the three fully connected layers (tanh hidden units).
+
+        `in_channels` is accepted for a uniform constructor; only three are read.
+        """
         super().__init__()
         self.net = nn.Sequential(
             nn.Flatten(),
@@ -21,12 +28,12 @@ class PaperMLP(nn.Module):
             nn.Linear(50, num_classes))
 
     def forward(self, x):
-        """Return logits (N, 6) of a batch (N, 3, 60, 80)."""
-        return self.net(x)
+        """Return logits (N, 6) of a batch (N, C, 60, 80), C >= 3."""
+        return self.net(x[:, :3])
 
     def embed(self, x):
         """Return the last hidden layer (N, 50): what the output layer sees."""
-        return self.net[:-1](x)
+        return self.net[:-1](x[:, :3])
 
     @property
     def head(self):
@@ -57,28 +64,31 @@ class GraspCNN(nn.Module):
     The output layer sees multi-scale features: the average and the maximum of each channel
     of blocks 2, 3 and 4 (so small parts such as the dice's pips or the banana's yellow stay
     visible beside the coarse shape), plus the mean and spread of each input colour channel.
-    Posteriors are averaged over the image and its mirror (`flip_average`).
+    Posteriors are averaged over the image and its mirror (`flip_average`). With 6 input
+    channels (the full view and the centre view, preprocess.CENTRE_PREPROCESSING) only the
+    first convolution and the colour statistics grow.
     """
 
     #: Inference averages the posteriors of the image and its left-right mirror.
     flip_average = True
 
-    def __init__(self, num_classes=NUM_CLASSES, width=16):
+    def __init__(self, num_classes=NUM_CLASSES, width=16, in_channels=3):
         """Build the network; `width` is the channel count of the first block."""
         super().__init__()
         w = width
+        self.in_channels = int(in_channels)
         self.features = nn.Sequential(
-            *_block(3, w, 2),          # 30x40
+            *_block(self.in_channels, w, 2),  # 30x40
             *_block(w, 2 * w, 2),      # 15x20
             *_block(2 * w, 4 * w, 2),  # 8x10
             *_block(4 * w, 4 * w, 1))
         # Outputs (after ReLU) of blocks 2, 3 and 4 feed the output layer.
         relus = [i for i, m in enumerate(self.features) if isinstance(m, nn.ReLU)]
         self._taps = frozenset(relus[1:])
-        self.head = nn.Linear(2 * (2 + 4 + 4) * w + 6, num_classes)
+        self.head = nn.Linear(2 * (2 + 4 + 4) * w + 2 * self.in_channels, num_classes)
 
     def embed(self, x):
-        """Return what the output layer sees (N, 20 * width + 6)."""
+        """Return what the output layer sees (N, 20 * width + 2 * in_channels)."""
         outs = list(_mean_std(x))
         f = x
         for i, layer in enumerate(self.features):
@@ -88,7 +98,7 @@ class GraspCNN(nn.Module):
         return torch.cat(outs, dim=1)
 
     def forward(self, x):
-        """Return logits (N, 6) of a batch (N, 3, 60, 80)."""
+        """Return logits (N, 6) of a batch (N, in_channels, 60, 80)."""
         return self.head(self.embed(x))
 
 
@@ -97,9 +107,17 @@ ARCHITECTURES = {'paper_mlp': PaperMLP, 'cnn': GraspCNN}
 DEFAULT_ARCHITECTURE = 'cnn'
 
 
-def build_model(architecture):
-    """Return a freshly initialised network of the named architecture."""
+def build_model(architecture, in_channels=None):
+    """Return a freshly initialised network of the named architecture.
+
+    `in_channels` is the input's channel count (preprocess.channels_of the preprocessing);
+    None: that of the current preprocessing.
+    """
+    if in_channels is None:
+        in_channels = channels_of(PREPROCESSING)
     if architecture not in ARCHITECTURES:
         raise ValueError(f'unknown architecture {architecture!r} '
                          f'(known: {", ".join(ARCHITECTURES)})')
-    return ARCHITECTURES[architecture]()
+    if in_channels not in (3, 6):
+        raise ValueError(f'unsupported input channel count {in_channels} (3 or 6)')
+    return ARCHITECTURES[architecture](in_channels=in_channels)

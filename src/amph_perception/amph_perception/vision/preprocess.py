@@ -6,6 +6,12 @@ exposure does; the gain is limited to EXPOSURE_GAIN and highlights saturate), th
 normalisation (MEAN, STD). Each model file names the preprocessing it was trained with;
 files from before auto-exposure name none and are run with LEGACY_PREPROCESSING (no
 auto-exposure), so they still give the answers they gave.
+
+"exposure-1-centre" adds a second view: the frame is first brought to 160x120 (FRAME_WIDTH x
+FRAME_HEIGHT), the 80x60 full view is its area-resize and the centre 80x60 of the 160x120
+frame, at full resolution, follows as three more channels (6, 60, 80); both views are
+auto-exposed with the full view's gain, so a small object in the middle (the dice) keeps
+twice the pixels. The paper's MLP reads only the first three channels (the full view).
 """
 
 import os
@@ -23,7 +29,12 @@ STD = 0.25
 PREPROCESSING = 'exposure-1'
 #: The preprocessing of model files that name none (written before auto-exposure).
 LEGACY_PREPROCESSING = 'fixed-0'
-PREPROCESSINGS = (LEGACY_PREPROCESSING, PREPROCESSING)
+#: Full view plus the native-resolution centre of a 160x120 frame, 6 channels.
+CENTRE_PREPROCESSING = 'exposure-1-centre'
+PREPROCESSINGS = (LEGACY_PREPROCESSING, 'exposure-1', CENTRE_PREPROCESSING)
+#: The frame size the centre view is cut from (any input is resized to it first).
+FRAME_WIDTH = 2 * WIDTH
+FRAME_HEIGHT = 2 * HEIGHT
 #: Auto-exposure: target of the centre-weighted mean luminance (0..1) and gain limits.
 EXPOSURE_TARGET = 0.45
 EXPOSURE_GAIN = (0.5, 4.0)
@@ -95,12 +106,26 @@ def check_rgb(image):
     return arr
 
 
-def resize(image):
-    """Resize an RGB image to the network's 80x60 (area interpolation)."""
+def resize(image, width=WIDTH, height=HEIGHT):
+    """Resize an RGB image to the network's 80x60 (area interpolation) or (width, height).
+
+    To another size, an image smaller than the target is enlarged bilinearly (area would
+    repeat pixels); to 80x60 it is always area interpolation, as before.
+    """
     arr = check_rgb(image)
-    if arr.shape[0] == HEIGHT and arr.shape[1] == WIDTH:
+    if arr.shape[0] == height and arr.shape[1] == width:
         return arr
-    return cv2.resize(arr, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
+    grow = (width, height) != (WIDTH, HEIGHT) and (arr.shape[0] < height or arr.shape[1] < width)
+    return cv2.resize(arr, (width, height),
+                      interpolation=cv2.INTER_LINEAR if grow else cv2.INTER_AREA)
+
+
+def centre_views(image):
+    """Return (full, centre): the 80x60 view of the 160x120 frame and its centre 80x60."""
+    frame = resize(image, FRAME_WIDTH, FRAME_HEIGHT)
+    top, left = (FRAME_HEIGHT - HEIGHT) // 2, (FRAME_WIDTH - WIDTH) // 2
+    centre = frame[top:top + HEIGHT, left:left + WIDTH]
+    return resize(frame), centre
 
 
 def _metering_weights():
@@ -127,6 +152,11 @@ def auto_exposure(small):
     return np.minimum(small * exposure_gain(small), 1.0, dtype=np.float32)
 
 
+def channels_of(method):
+    """Return the number of input channels a preprocessing gives (3 or 6)."""
+    return 6 if check_preprocessing(method) == CENTRE_PREPROCESSING else 3
+
+
 def check_preprocessing(method):
     """Return `method` if it names a known preprocessing, else raise ValueError."""
     if method not in PREPROCESSINGS:
@@ -135,22 +165,31 @@ def check_preprocessing(method):
 
 
 def preprocess(image, method=PREPROCESSING):
-    """Return the network input of one RGB image: float32 array (3, 60, 80), normalised.
+    """Return the network input of one RGB image: float32 array (C, 60, 80), normalised.
 
-    `method` is the preprocessing a model was trained with (its file names it).
+    `method` is the preprocessing a model was trained with (its file names it); C is
+    `channels_of(method)`: 3, or 6 for the full view followed by the centre view.
     """
     check_preprocessing(method)
-    small = resize(image).astype(np.float32) * np.float32(1.0 / 255.0)
-    if method != LEGACY_PREPROCESSING:
-        small = auto_exposure(small)
+    scale = np.float32(1.0 / 255.0)
+    if method == CENTRE_PREPROCESSING:
+        full, centre = centre_views(image)
+        full = full.astype(np.float32) * scale
+        gain = np.float32(exposure_gain(full))
+        both = np.concatenate([full, centre.astype(np.float32) * scale], axis=2)
+        small = np.minimum(both * gain, 1.0, dtype=np.float32)
+    else:
+        small = resize(image).astype(np.float32) * scale
+        if method != LEGACY_PREPROCESSING:
+            small = auto_exposure(small)
     return ((small - MEAN) / STD).transpose(2, 0, 1).copy()
 
 
 def preprocess_batch(images, method=PREPROCESSING):
-    """Return the stacked network inputs (N, 3, 60, 80) of a sequence of RGB images."""
-    check_preprocessing(method)
+    """Return the stacked network inputs (N, C, 60, 80) of a sequence of RGB images."""
     if len(images) == 0:
-        return np.zeros((0, 3, HEIGHT, WIDTH), np.float32)
+        return np.zeros((0, channels_of(method), HEIGHT, WIDTH), np.float32)
+    check_preprocessing(method)
     return np.stack([preprocess(img, method) for img in images])
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from amph_perception.vision.dataset import load_examples
 from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_to_bytes,
                                              preprocessing_of)
-from amph_perception.vision.preprocess import preprocess, PREPROCESSING
+from amph_perception.vision.preprocess import (channels_of, check_preprocessing, preprocess,
+                                               PREPROCESSING)
 from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, recipe_for,
                                             train_default, train_paper)
 
@@ -40,8 +41,12 @@ class RetrainEngine:
     """Train from the examples of a DatasetStore; keep versions in a ModelVersions folder."""
 
     def __init__(self, store, versions, architecture='cnn', epochs=0, holdout=0.25,
-                 adapt_newest=20, adapt_recipe=None, seed=0):
-        """Configure; `epochs` 0 keeps the recipe's default."""
+                 adapt_newest=20, adapt_recipe=None, seed=0, preprocessing=None):
+        """Configure; `epochs` 0 keeps the recipe's default.
+
+        A full retrain preprocesses with `preprocessing` (default: the current one); fast
+        adaptation keeps the current model's own.
+        """
         recipe_for(architecture)  # validates the name via build_model at training time
         self.store = store
         self.versions = versions
@@ -51,6 +56,7 @@ class RetrainEngine:
         self.adapt_newest = int(adapt_newest)
         self.adapt_recipe = adapt_recipe  # None: the standard recipe of the model's architecture
         self.seed = int(seed)
+        self.preprocessing = check_preprocessing(preprocessing or PREPROCESSING)
         self.current = None  # (model, ModelInfo)
         self._cache = {}
         self._busy = threading.Lock()
@@ -60,7 +66,7 @@ class RetrainEngine:
         self.current = model_from_bytes(data)
         return self.current[1]
 
-    def _inputs(self, examples, method=PREPROCESSING):
+    def _inputs(self, examples, method):
         """Network inputs of `examples`, preprocessed by `method` (the model's own)."""
         todo = [e for e in examples if (e.png, method) not in self._cache]
         images, _labels, _objs, skipped = load_examples(todo)
@@ -72,7 +78,7 @@ class RetrainEngine:
         if kept:
             x = np.stack([self._cache[e.png, method] for e in kept])
         else:
-            x = np.zeros((0, 3, 60, 80), np.float32)
+            x = np.zeros((0, channels_of(method), 60, 80), np.float32)
         y = np.array([GRASPS.index(e.grasp) for e in kept], np.int64)
         return kept, x, y, len(skipped)
 
@@ -98,7 +104,7 @@ class RetrainEngine:
 
     def _full(self, progress):
         start = time.perf_counter()
-        examples, x, y, skipped = self._inputs(self.store.examples())
+        examples, x, y, skipped = self._inputs(self.store.examples(), self.preprocessing)
         if len(y) == 0:
             raise RetrainError('no stored examples to train from')
         recipe = recipe_for(self.architecture)
@@ -110,6 +116,7 @@ class RetrainEngine:
         else:
             result = train_default(x, y, recipe, holdout=self.holdout, progress=progress)
         metrics = dict(result.metrics, skipped=skipped, mode='full')
+        result.model.preprocessing = self.preprocessing
         return self._finish('full', result.model, metrics, len(y), start)
 
     def _adapt(self, newest):

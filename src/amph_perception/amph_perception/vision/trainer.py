@@ -123,7 +123,10 @@ def augment_batch(x, gen):
 
     Each image is shifted (up to 15 % of its size), scaled (+-10 %), rotated (+-0.1 rad) and
     mirrored at random (one affine resampling, edges reflected), then its brightness,
-    contrast and the balance of its colour channels are jittered.
+    contrast and the balance of its colour channels are jittered. A 6-channel input (full
+    view, then the centre view at twice the resolution) moves as one picture: the centre
+    view gets the same rotation, scale and mirror about the middle and twice the shift, and
+    the same lighting per colour.
     """
     n = x.shape[0]
 
@@ -139,10 +142,22 @@ def augment_batch(x, gen):
     theta[:, 1, 0] = sin * mirror
     theta[:, 1, 1] = cos
     theta[:, :, 2] = 0.3 * (2 * rand(n, 2) - 1)
-    grid = _affine_grid(theta, x.shape)
-    out = nn.functional.grid_sample(x, grid, padding_mode='reflection', align_corners=False)
+    views = 2 if x.shape[1] == 6 else 1
+    parts = []
+    for v in range(views):
+        part = x if views == 1 else x[:, 3 * v:3 * v + 3]
+        th = theta
+        if v == 1:  # the centre view: one full-view pixel is two of its own
+            th = theta.clone()
+            th[:, :, 2] *= 2
+        grid = _affine_grid(th, part.shape)
+        parts.append(nn.functional.grid_sample(part, grid, padding_mode='reflection',
+                                               align_corners=False))
+    out = parts[0] if views == 1 else torch.cat(parts, dim=1)
     gain = 1.0 + 0.2 * (rand(n, 1, 1, 1) - 0.5) + 0.1 * (2 * rand(n, 3, 1, 1) - 1)
     bias = 0.4 * (rand(n, 1, 1, 1) - 0.5) + 0.1 * (2 * rand(n, 3, 1, 1) - 1)
+    if views == 2:
+        gain, bias = gain.repeat(1, 2, 1, 1), bias.repeat(1, 2, 1, 1)
     return out * gain + bias
 
 
@@ -151,7 +166,7 @@ def _as_tensor(x):
 
 
 def fit(model, inputs, labels, recipe, progress=None):
-    """Train `model` in place on preprocessed inputs (N, 3, 60, 80); return loss history."""
+    """Train `model` in place on preprocessed inputs (N, C, 60, 80); return loss history."""
     x = _as_tensor(inputs)
     y = torch.as_tensor(np.asarray(labels, np.int64))
     if len(x) == 0:
@@ -276,7 +291,7 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
     else:
         train_idx, test_idx = np.arange(len(labels)), np.zeros(0, np.int64)
     torch.manual_seed(recipe.seed)
-    model = build_model(recipe.architecture)
+    model = build_model(recipe.architecture, inputs.shape[1])
     history = fit(model, inputs[train_idx], labels[train_idx], recipe, progress)
     if len(test_idx):
         cal = calibrate(model, inputs[test_idx], labels[test_idx], 'held-out split')
@@ -309,7 +324,7 @@ def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
             if progress is not None:
                 progress(fold * epochs + epoch, folds * epochs, loss)
         torch.manual_seed(fold_recipe.seed)
-        model = build_model(recipe.architecture)
+        model = build_model(recipe.architecture, inputs.shape[1])
         fit(model, inputs[tr], labels[tr], fold_recipe, fold_progress)
         val = evaluate(model, inputs[va], labels[va])['accuracy']
         fold_scores.append(val)
