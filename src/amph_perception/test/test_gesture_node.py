@@ -73,13 +73,19 @@ def gesture_node(h, **params):
         Parameter(k, value=v) for k, v in base.items()]))
 
 
+def matched(h, node):
+    """Wait until the listener hears the gesture node (no first decision is lost)."""
+    assert wait_for(lambda: node.gesture_pub.get_subscription_count() >= 1
+                    and node.command_pub.get_subscription_count() >= 1, 10.0)
+
+
 def source_node(h, **params):
     return h.add(EmgSourceNode(context=h.ctx, parameter_overrides=[
         Parameter(k, value=v) for k, v in params.items()]))
 
 
 def test_replayed_fist_closes_and_spread_opens(harness):
-    gesture_node(harness)
+    matched(harness, gesture_node(harness))
     source_node(harness, source='replay', repetition=0, loop=False,
                 script='rest:0.8,fist:1.0,rest:0.8,spread:1.0,rest:0.5')
     assert wait_for(lambda: len(harness.commands) >= 2, 12.0), harness.gestures
@@ -112,6 +118,7 @@ def test_bad_messages_are_skipped_and_silence_never_closes(harness):
     assert wait_for(published_and_counted, 5.0)
     assert harness.gestures == [] and harness.commands == []
     # the mapping parameter: spread now closes, fist does nothing
+    matched(harness, node)
     source_node(harness, source='replay', repetition=2, loop=False,
                 script='rest:0.8,fist:0.8,rest:0.8,spread:0.8')
     assert wait_for(lambda: len(harness.commands) >= 1, 10.0)
@@ -122,10 +129,14 @@ def test_bad_messages_are_skipped_and_silence_never_closes(harness):
 
 def test_calibrate_service_realigns_a_reversed_band(harness):
     node = gesture_node(harness, calibration_settle_s=0.3)
+    matched(harness, node)
     # a replay longer than discovery + the routine keeps its loop point out of the routine
     source_node(harness, source='replay', repetition=3, script='fist:10.0')
     client = harness.listener.create_client(Calibrate, '/emg/calibrate')
     assert client.wait_for_service(timeout_sec=5.0)
+    # the stream reaches the gesture node (its first decision is out) before the routine
+    # starts counting samples
+    assert wait_for(lambda: harness.gestures, 10.0)
     future = client.call_async(Calibrate.Request(gestures=['fist'], seconds_per_gesture=1.0,
                                                  realign_only=True))
     assert wait_for(future.done, 10.0)
