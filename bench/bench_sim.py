@@ -147,6 +147,108 @@ def step_breakdown(seconds=4.0, obj='025_mug', grasp='cylindrical', **world_opti
     return out
 
 
+def solver_rows(world):
+    """Count the constraint rows Bullet's multibody solver gets this step, by kind.
+
+    Bullet's rules (btMultiBodyConstraintSolver, pybullet 3.2): the hand's base constraint
+    (JOINT_FIXED) is 6 rows; pybullet gives every revolute joint a velocity motor, one row
+    (World's hinge friction; with a zero force, as hinge_friction=False leaves it, the free
+    hand closing steps in 67 instead of 115 us, thread CPU at load 2.7, so those rows are
+    counted as none); a joint limit
+    is a row only while the joint is at or beyond it; each contact point is a normal row
+    and two friction rows, plus a spinning-friction row and two rolling-friction rows when
+    the pair's combined spinning or rolling friction is above zero (a manifold holds at
+    most 4 points, all of which get them). Contact points: pb.getContactPoints (every
+    point of every manifold, touching or within the contact threshold).
+    """
+    import pybullet as pb
+    c = world.client
+    limits = 0
+    states = pb.getJointStates(world.hand, world._indices, physicsClientId=c)
+    for i, state in zip(world._indices, states):
+        info = pb.getJointInfo(world.hand, i, physicsClientId=c)
+        limits += (state[0] <= info[8]) + (state[0] >= info[9])
+    cache = {}
+
+    def dynamics(body, link):
+        if (body, link) not in cache:
+            d = pb.getDynamicsInfo(body, link, physicsClientId=c)
+            cache[body, link] = (d[1], d[7], d[6])     # lateral, spinning, rolling
+        return cache[body, link]
+    points = pb.getContactPoints(physicsClientId=c)
+    rows = dict(base=6, motors=len(world._indices) if world.hinge_friction else 0,
+                limits=limits, contact_points=len(points), normal=0, friction=0,
+                spinning=0, rolling=0)
+    for p in points:
+        (f0, s0, r0), (f1, s1, r1) = dynamics(p[1], p[3]), dynamics(p[2], p[4])
+        rows['normal'] += 1
+        rows['friction'] += 2
+        rows['spinning'] += int(s0 * f1 + s1 * f0 > 0)
+        rows['rolling'] += 2 * int(r0 * f1 + r1 * f0 > 0)
+    rows['total'] = sum(v for k, v in rows.items() if k != 'contact_points')
+    return rows
+
+
+def rows_table(names, seeds=(0, 1, 2, 3), seconds=10.0):
+    """Average solver rows per step (solver_rows) of the mug routine, by setting and phase.
+
+    The mug routine of real_time_factor (cylindrical grasp closing, then holding), at each
+    trial seed's pose; steps binned as in step_breakdown: 'contact' once the hand touches
+    the mug, 'free' before. Also the solver's iterations (reportSolverAnalytics) and the
+    thread-CPU microseconds of pb.stepSimulation. Returns {name: {bin: {...}}}.
+    """
+    import pybullet as pb
+
+    from amph_control.postures import load_postures, MOTOR_NAMES
+    settings, out = _settings(), {}
+    for name in names:
+        bins = {}
+        for seed in seeds:
+            world = _world(**settings[name])
+            try:
+                c = world.client
+                pb.setPhysicsEngineParameter(reportSolverAnalytics=1, physicsClientId=c)
+                _place(world, '025_mug', randomize=True, seed=seed)
+                world.step(10)
+                world.set_setpoints(dict(zip(MOTOR_NAMES,
+                                             load_postures()['cylindrical'].targets)))
+                hand, indices, names_, dt = (world.hand, world._indices, world.joint_names,
+                                             world.timestep)
+                for _ in range(int(seconds / dt)):
+                    rows = solver_rows(world)
+                    touching = bool(pb.getContactPoints(hand, world.object,
+                                                        physicsClientId=c))
+                    states = pb.getJointStates(hand, indices, physicsClientId=c)
+                    torques = world.model.step_lists(names_, [s[0] for s in states],
+                                                     [s[1] for s in states], dt)
+                    pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL,
+                                                 forces=torques, physicsClientId=c)
+                    t0 = time.thread_time()
+                    analytics = pb.stepSimulation(physicsClientId=c)
+                    rows['step_us'] = 1e6 * (time.thread_time() - t0)
+                    rows['iterations'] = max((a['numIterationsUsed'] for a in analytics),
+                                             default=0)
+                    b = bins.setdefault('contact' if touching else 'free', {})
+                    for k, v in rows.items():
+                        b[k] = b.get(k, 0) + v
+                    b['steps'] = b.get('steps', 0) + 1
+            finally:
+                world.close()
+        out[name] = {key: dict({k: round(v / b['steps'], 1) for k, v in b.items()
+                                if k != 'steps'}, steps=b['steps'])
+                     for key, b in bins.items()}
+    kinds = ('base', 'motors', 'limits', 'normal', 'friction', 'spinning', 'rolling', 'total')
+    print(f'solver rows per step, mug routine at seeds {seeds[0]}-{seeds[-1]} (averages):')
+    print(f'  {"setting":20s} {"phase":8s} {"points":>6s} ' + ' '.join(f'{k:>8s}' for k in kinds)
+          + f' {"iters":>6s} {"us":>6s}')
+    for name, phases in out.items():
+        for phase, r in sorted(phases.items()):
+            print(f'  {name:20s} {phase:8s} {r["contact_points"]:6.1f} '
+                  + ' '.join(f'{r[k]:8.1f}' for k in kinds)
+                  + f' {r["iterations"]:6.1f} {r["step_us"]:6.0f}', flush=True)
+    return out
+
+
 def _settings():
     """Named World settings of the RTF table: the current default first."""
     from amph_sim.tendon import HandParams
@@ -169,13 +271,15 @@ def _settings():
         'pids_120hz': dict(hand_params=HandParams(pid_divider=2)),
         'fast': fast,
         'fastest': dict(fast, rolling_friction=0.0, contact_threshold=0.002),
+        'implicit_cylinders': dict(implicit_cylinders=True),
+        'hull_cylinders': dict(implicit_cylinders=False),
     }
 
 
 SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 'residual_1e-3',
             'residual_1e-2', 'residual_1e-1', 'iterations_30', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'no_rolling_2mm',
-            'pids_120hz', 'fast', 'fastest')
+            'pids_120hz', 'fast', 'fastest', 'implicit_cylinders', 'hull_cylinders')
 
 
 def rtf_section():
@@ -387,6 +491,9 @@ def main():
     parser.add_argument('--repeats', type=int, default=5, help='--compare: rounds')
     parser.add_argument('--seeded', action='store_true',
                         help='--compare: round k with the mug at trial seed k')
+    parser.add_argument('--rows', nargs='+', metavar='NAME', choices=sorted(SETTINGS),
+                        help='only the solver rows per step of these settings '
+                        '(out/bench/bench_sim_rows.json)')
     parser.add_argument('--docs', action='store_true',
                         help='also write docs/img/sim_grasps.png and docs/img/sim_dataset.png')
     args = parser.parse_args()
@@ -396,6 +503,11 @@ def main():
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
     machine_info = machine()
     print(f'machine: {machine_info}')
+    if args.rows:
+        result = dict(machine=machine_info, rows=rows_table(args.rows))
+        machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)
+        write_json(result, os.path.join(TOP, 'out', 'bench', 'bench_sim_rows.json'))
+        return
     if args.compare:
         result = dict(machine=machine_info, rtf_goal=20,
                       compare=rtf_compare(args.compare, args.repeats, seeded=args.seeded),

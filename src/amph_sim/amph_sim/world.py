@@ -38,6 +38,11 @@ CONTACT_THRESHOLD = 0.02
 #: changes an iteration makes (one per constraint row) sum to less than this ((m/s)^2);
 #: 1e-3 before (see World).
 SOLVER_RESIDUAL = 0.1
+#: Collide the finger links as Bullet's exact cylinders (URDF_USE_IMPLICIT_CYLINDER), padded
+#: to the surface of pybullet's default for a URDF cylinder (a convex hull of 2 x 32 points
+#: with a 1 mm margin round it, what False keeps): the same fingers, cheaper contacts (see
+#: World). Not the default yet: see World.
+IMPLICIT_CYLINDERS = False
 
 
 def _matrix_to_quaternion(cols):
@@ -62,8 +67,18 @@ def _matrix_to_quaternion(cols):
 HAND_ORIENTATION = _matrix_to_quaternion(HAND_AXES)
 
 
-def hand_urdf_path():
-    """Return the hand's URDF: the repository's urdf/amph_hand.urdf, else a generated copy."""
+def hand_urdf_path(implicit_cylinders=False):
+    """Return the hand's URDF: the repository's urdf/amph_hand.urdf, else a generated copy.
+
+    implicit_cylinders: a generated copy (in the cache) whose collision cylinders are
+    hand_model.URDF_MARGIN wider and longer, for URDF_USE_IMPLICIT_CYLINDER (see World).
+    """
+    if implicit_cylinders:
+        path = os.path.join(objects.cache_dir(), 'amph_hand_implicit_cylinders.urdf')
+        text = hand_model.generate_urdf(cylinder_pad=hand_model.URDF_MARGIN)
+        if not os.path.exists(path) or open(path, encoding='utf-8').read() != text:
+            objects._atomic_write(path, text)
+        return path
     here = os.path.dirname(os.path.realpath(__file__))
     for up in (2, 3):
         candidate = os.path.join(here, *(['..'] * up), 'urdf', 'amph_hand.urdf')
@@ -126,7 +141,8 @@ class World:
 
     def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
                  solver_iterations=50, hinge_friction=True, solver_residual=SOLVER_RESIDUAL,
-                 rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD):
+                 rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
+                 implicit_cylinders=IMPLICIT_CYLINDERS):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -142,6 +158,12 @@ class World:
         are chaotic in these settings: bench/bench_sim.py measures what each one buys and
         costs. contact_threshold is process-wide in Bullet (gContactBreakingThreshold):
         every World sets it, so the latest World's value holds for all of a process.
+        implicit_cylinders (default IMPLICIT_CYLINDERS, False: pybullet's hulls): the finger
+        cylinders collide as exact cylinders hand_model.URDF_MARGIN (1 mm) wider and longer
+        than they look, which is where the hulls collide, so the fingers keep their
+        surface; the mug routine is 8 % faster (median of 14 seeded rounds), the grasps hold
+        as well (bench/bench_sim.py's implicit_cylinders and hull_cylinders settings), but a
+        hand's joints 0.1 s after an offer differ by up to 0.07 rad from the hulls'.
         """
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
@@ -169,8 +191,12 @@ class World:
         self.stand = None
         self._stand_width = None
         self._make_stand(STAND_SIZE)
-        self.hand = pb.loadURDF(hand_urdf_path(), HAND_POSITION, HAND_ORIENTATION,
-                                flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        flags = pb.URDF_USE_INERTIA_FROM_FILE
+        if implicit_cylinders:
+            flags |= pb.URDF_USE_IMPLICIT_CYLINDER
+        self.hand_urdf = hand_urdf_path(implicit_cylinders)
+        self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, HAND_ORIENTATION,
+                                flags=flags, physicsClientId=c)
         self.joint_index = {}
         self.link_index = {}
         for i in range(pb.getNumJoints(self.hand, physicsClientId=c)):
@@ -182,7 +208,11 @@ class World:
         self._indices = [self.joint_index[n] for n in self.joint_names]
         self.model = TendonHand(hand_params)
         # The hinges' Coulomb friction, solved implicitly by the velocity motors (stable at
-        # any timestep); the tendon torques are added on top each step.
+        # any timestep); the tendon torques are added on top each step. These implicit
+        # motors also damp the cords: with the phalanges' inertia a cord's fastest mode has
+        # omega * dt 1.6-2.5 at 240 Hz (the little finger's above 2, where an explicit
+        # spring diverges), so an explicit friction torque instead of them drops grasps.
+        self.hinge_friction = bool(hinge_friction)
         friction = self.model.params.spring.friction if hinge_friction else 0.0
         pb.setJointMotorControlArray(self.hand, self._indices, pb.VELOCITY_CONTROL,
                                      targetVelocities=[0.0] * len(self._indices),
