@@ -249,6 +249,59 @@ def rows_table(names, seeds=(0, 1, 2, 3), seconds=10.0):
     return out
 
 
+def cord_modes(angles=(0.0, 0.5), rate=240.0):
+    """Return the fastest mode of each cord's finger, as omega * dt at `rate` Hz.
+
+    For each tendon, the finger's joints (the hand's mass matrix, pb.calculateMassMatrix,
+    at every joint at each of `angles` rad; base and other fingers held) against the cord
+    (stiffness x moment arms x moment arms) and the joint springs: omega^2 is the largest
+    eigenvalue of M^-1 K. The torques the tendon model applies are explicit in PyBullet's
+    semi-implicit Euler step, which diverges for omega * dt > 2. Also each finger's last
+    link's inertia about its joint and the largest viscous coefficient an explicit torque
+    could add there and stay stable alone (b dt / I < 2). Returns {angle: {tendon: {...}}}.
+    """
+    import numpy as np
+    import pybullet as pb
+
+    from amph_sim.hand_model import TENDON_JOINTS
+    from amph_sim.world import _quiet_stdout
+    world = _world()
+    out = {}
+    try:
+        c, hand = world.client, world.hand
+        movable = [i for i in range(pb.getNumJoints(hand, physicsClientId=c))
+                   if pb.getJointInfo(hand, i, physicsClientId=c)[2] != pb.JOINT_FIXED]
+        params = world.model.params
+        for angle in angles:
+            with _quiet_stdout():      # Bullet's note that the thumb's axis is not unit
+                mass = np.array(pb.calculateMassMatrix(hand, [float(angle)] * len(movable),
+                                                       physicsClientId=c))
+            joints_m = mass[-len(movable):, -len(movable):]
+            rows = {}
+            for motor, joints in TENDON_JOINTS.items():
+                tendon = params.thumb_tendon if motor == 'thumb_flex' else params.finger_tendon
+                cols = [movable.index(world.joint_index[j]) for j in joints]
+                arms = np.array(tendon.moment_arms)
+                stiffness = (tendon.stiffness * np.outer(arms, arms)
+                             + params.spring.stiffness * np.eye(len(arms)))
+                sub = joints_m[np.ix_(cols, cols)]
+                omega = float(np.sqrt(np.linalg.eigvals(np.linalg.solve(sub, stiffness))
+                                      .real.max()))
+                inertia = float(sub[-1, -1])
+                rows[motor] = dict(omega_dt=round(omega / rate, 2),
+                                   last_link_inertia=float(f'{inertia:.3g}'),
+                                   explicit_damping_max=float(f'{2 * inertia * rate:.3g}'))
+            out[str(angle)] = rows
+    finally:
+        world.close()
+    print(f'cord modes at {rate:g} Hz (explicit torques diverge above omega*dt = 2):')
+    for angle, rows in out.items():
+        print(f'  joints at {angle} rad: ' + ', '.join(
+            f'{m} {r["omega_dt"]:.2f} (I {r["last_link_inertia"]:.2g}, b < '
+            f'{r["explicit_damping_max"]:.2g})' for m, r in rows.items()))
+    return out
+
+
 def _settings():
     """Named World settings of the RTF table: the current default first."""
     from amph_sim.tendon import HandParams
@@ -273,13 +326,19 @@ def _settings():
         'fastest': dict(fast, rolling_friction=0.0, contact_threshold=0.002),
         'implicit_cylinders': dict(implicit_cylinders=True),
         'hull_cylinders': dict(implicit_cylinders=False),
+        # The hinge friction applied by the tendon model instead of the velocity motors, as
+        # a damper saturating at the friction: 1e-4 N m s/rad, half the largest an explicit
+        # torque on the little finger's distal phalanx could take (--cord-modes).
+        'explicit_hinge_friction': dict(hinge_friction=False,
+                                        hand_params=HandParams(explicit_friction_damping=1e-4)),
     }
 
 
 SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 'residual_1e-3',
             'residual_1e-2', 'residual_1e-1', 'iterations_30', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'contact_threshold_2mm', 'no_rolling_2mm',
-            'pids_120hz', 'fast', 'fastest', 'implicit_cylinders', 'hull_cylinders')
+            'pids_120hz', 'fast', 'fastest', 'implicit_cylinders', 'hull_cylinders',
+            'explicit_hinge_friction')
 
 
 def rtf_section():
@@ -494,6 +553,9 @@ def main():
     parser.add_argument('--rows', nargs='+', metavar='NAME', choices=sorted(SETTINGS),
                         help='only the solver rows per step of these settings '
                         '(out/bench/bench_sim_rows.json)')
+    parser.add_argument('--cord-modes', action='store_true',
+                        help='only the cords\' fastest modes (omega * dt; '
+                        'out/bench/bench_sim_cord_modes.json)')
     parser.add_argument('--docs', action='store_true',
                         help='also write docs/img/sim_grasps.png and docs/img/sim_dataset.png')
     args = parser.parse_args()
@@ -503,6 +565,10 @@ def main():
     os.makedirs(os.path.join(TOP, 'out', 'bench'), exist_ok=True)
     machine_info = machine()
     print(f'machine: {machine_info}')
+    if args.cord_modes:
+        write_json(dict(machine=machine_info, cord_modes=cord_modes()),
+                   os.path.join(TOP, 'out', 'bench', 'bench_sim_cord_modes.json'))
+        return
     if args.rows:
         result = dict(machine=machine_info, rows=rows_table(args.rows))
         machine_info['load_average_1min_end'] = round(os.getloadavg()[0], 2)

@@ -183,6 +183,10 @@ class HandParams:
     gear: GearParams = field(default_factory=GearParams)
     pid: dict = field(default_factory=lambda: dict(DEFAULT_PID))
     pid_divider: int = 1      # PIDs update every this many model steps (2: 120 Hz at 240)
+    #: N m s/rad: when above 0, step() also applies the hinges' Coulomb friction itself, as
+    #: -clip(this x joint speed, +-spring.friction) on every joint (explicit; for a World
+    #: with hinge_friction=False, whose velocity motors then solve no friction). 0: off.
+    explicit_friction_damping: float = 0.0
 
 
 class TendonHand:
@@ -316,4 +320,9 @@ class TendonHand:
             self.measured[m] = measured
             self.measured_speed[m] += 0.2 * ((measured - previous) / dt
                                              - self.measured_speed[m])
+        b = self.params.explicit_friction_damping
+        if b > 0.0:
+            f = self.params.spring.friction
+            for i, v in enumerate(speeds):
+                torques[i] -= max(-f, min(f, b * v))
         return torques
