@@ -122,15 +122,16 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     heard = rec.recognize(audio)
     outcome = {'voice': voice, 'speed': speed, 'noise': noise, 'heard': heard.heard,
                'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s,
-               'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason}
+               'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason,
+               'rival': heard.rival, 'rival_value': heard.rival_value}
     if not heard.accepted:
         outcome['result'] = 'fail_speech'
         outcome['wrong_action'] = False
         outcome['kind'] = miss_kind(heard.reason)
-        outcome['unaligned'] = unaligned_command(rec, nlu, heard)
-        if outcome['unaligned'] is not None:
-            outcome['unaligned'] = ('right' if tuple(outcome['unaligned']) == expected
-                                    else 'wrong')
+        for key, prefix in (('unaligned', 'not aligned'), ('low_confidence', 'low confidence')):
+            outcome[key] = unaligned_command(rec, nlu, heard, prefix)
+            if outcome[key] is not None:
+                outcome[key] = 'right' if tuple(outcome[key]) == expected else 'wrong'
         return outcome
     r = nlu.understand(heard.text)
     got = (r.action, r.grasp)
@@ -148,9 +149,9 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     return outcome
 
 
-def unaligned_command(rec, nlu, heard):
-    """Return the command (action, grasp) the alignment check rejected, else None."""
-    if not heard.reason.startswith('not aligned'):
+def unaligned_command(rec, nlu, heard, prefix='not aligned'):
+    """Return the command (action, grasp) a check rejected (reason `prefix`), else None."""
+    if not heard.reason.startswith(prefix):
         return None
     words = heard.heard.split()[len(rec.keyword.split()):]
     r = nlu.understand(' '.join(words))
@@ -161,6 +162,8 @@ def miss_kind(reason):
     """Classify why the recogniser passed nothing on (for the diagnosis)."""
     if reason.startswith('not aligned'):
         return 'not aligned'
+    if reason.startswith('low confidence'):
+        return 'low confidence'
     if reason.startswith('no keyword'):
         return 'no keyword'
     if reason.startswith('incomplete'):
@@ -235,6 +238,35 @@ def agreement_summary(rows, oog):
     return out
 
 
+def rival_trade(rows, oog, thresholds=(0.05, 0.1, 0.15, 0.2, 0.25, 0.3)):
+    """What rejecting (no retry) commands whose lattice rival is >= each threshold would do.
+
+    Counted on the commands this run acted on or turned away for low confidence (their
+    `rival`, SpeechResult.rival): right commands lost, wrong ones left, success per set.
+    """
+    def command(o):
+        if o.get('low_confidence'):
+            return o['low_confidence']
+        return o['kind'] if o['kind'] in ('success', 'wrong action') else None
+
+    out = []
+    for th in thresholds:
+        row = {'max_rival': th}
+        for which in ('trained', 'untrained'):
+            outs = [o for r in rows if r['set'] == which for o in r['utterances']]
+            row[f'{which}_success_pct'] = 100.0 * sum(
+                command(o) in ('success', 'right') and o['rival'] < th for o in outs) / len(outs)
+        outs = [o for r in rows for o in r['utterances']]
+        row['right_lost'] = sum(command(o) in ('success', 'right') and o['rival'] >= th
+                                for o in outs)
+        row['wrong_left'] = sum(command(o) in ('wrong action', 'wrong') and o['rival'] < th
+                                for o in outs)
+        row['oog_speech_actions'] = sum(1 for o in oog if (o['action'] or o['low_confidence'])
+                                        and o['rival'] < th)
+        out.append(row)
+    return out
+
+
 def plot_table1(data, path, xlabel, title, success_label='success'):
     """Draw the paper's Table 1 as bars: % success / fail-speech / fail-parse per sentence.
 
@@ -292,8 +324,9 @@ def main(argv=None):
                     help='options of the recogniser under test, e.g. \'{"retry_empty": true}\','
                          ' \'{"pronunciations": "pronunciations.txt"}\', \'{"heads": "voice"}\''
                          ' (speech.VOICE_HEADS), \'{"accept": "nlu"}\' (act only on what the '
-                         'NLU grounds), \'{"min_keyword_s": 0}\': the alternatives '
-                         'src/amph_language/README.md lists as measured and not adopted')
+                         'NLU grounds), \'{"min_keyword_s": 0}\', \'{"max_rival": 0.15}\' '
+                         '(deciding-word confidence), \'{"rival_retry": false}\': the '
+                         'alternatives src/amph_language/README.md lists as measured')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -352,6 +385,8 @@ def main(argv=None):
             action = (r.action, r.grasp) if r and r.action else None
             oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
                         'heard': heard.heard, 'unaligned': unaligned_command(rec, nlu, heard),
+                        'low_confidence': unaligned_command(rec, nlu, heard, 'low confidence'),
+                        'rival': heard.rival,
                         'accepted': heard.accepted, 'action': action,
                         'second': second_opinion(rec, second, nlu, audio, action)})
     oog_actions = [o for o in oog if o['action']]
@@ -392,7 +427,15 @@ def main(argv=None):
         'unaligned_wrong_commands': sum(o.get('unaligned') == 'wrong' for r in rows
                                         for o in r['utterances']),
         'unaligned_oog_actions': sum(o['unaligned'] is not None for o in oog),
+        # what the deciding-word confidence check (max_rival) turned away, same utterances
+        'low_confidence_right_commands': sum(o.get('low_confidence') == 'right' for r in rows
+                                             for o in r['utterances']),
+        'low_confidence_wrong_commands': sum(o.get('low_confidence') == 'wrong' for r in rows
+                                             for o in r['utterances']),
+        'low_confidence_oog_actions': sum(o['low_confidence'] is not None for o in oog),
+        'max_rival': rec.max_rival, 'rival_retry': rec.rival_retry,
     }
+    trade = rival_trade(rows, oog)
     print('-' * 80)
     print(f"trained   success {summary['trained_success_pct']:5.1f}%  "
           f"(paper {PAPER['trained_success_mean']:.0f}%, goal >= 98%)  "
@@ -412,6 +455,15 @@ def main(argv=None):
     print(f"alignment check turned away: {summary['unaligned_right_commands']} right and "
           f"{summary['unaligned_wrong_commands']} wrong in-grammar commands, "
           f"{summary['unaligned_oog_actions']} out-of-grammar actions")
+    print(f"deciding-word confidence check (max_rival {rec.max_rival}, retry "
+          f"{rec.rival_retry}) turned away: {summary['low_confidence_right_commands']} right and "
+          f"{summary['low_confidence_wrong_commands']} wrong in-grammar commands, "
+          f"{summary['low_confidence_oog_actions']} out-of-grammar actions")
+    print('rejecting, without retry, what this run acted on when its lattice rival >= t:')
+    for t in trade:
+        print(f"   t {t['max_rival']:4.2f}: trained {t['trained_success_pct']:5.1f}%, untrained "
+              f"{t['untrained_success_pct']:5.1f}%, right lost {t['right_lost']}, wrong left "
+              f"{t['wrong_left']}, out-of-grammar acted {t['oog_speech_actions']}")
     print(f"NLU parse+grounding median {summary['nlu_median_ms']:.3f} ms, p95 "
           f"{summary['nlu_p95_ms']:.3f} ms (paper {PAPER['nlu_runtime_s'] * 1e3:.0f} ms; "
           f"goal <= 1 ms)")
@@ -433,7 +485,7 @@ def main(argv=None):
     out = {'machine': machine(),
            'paper': PAPER, 'set': args.set, 'recognizer_options': json.loads(args.recognizer),
            'conditions': conditions, 'summary': summary,
-           'diagnosis': diag, 'agreement': agree,
+           'diagnosis': diag, 'agreement': agree, 'rival_trade': trade,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
     write_json(out, args.out)

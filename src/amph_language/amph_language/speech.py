@@ -18,8 +18,11 @@ it forces onto other speech into a few frames). A partial path after the keyword
 again with stronger dither, with more Gaussians per frame, then with pocketsphinx's default
 language weight and insertion penalty (RETRY); this was chosen on espeak-ng voices
 disjoint from the benchmark's held-out ones (bench/bench_language.py --set tuning).
-Streams are cut into utterances by Endpointer, whose speech gate adapts to the background
-noise level. No network, no downloads.
+A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
+rival in the decode's word lattice (another command word at the same time, of posterior
+>= MAX_RIVAL) is not acted on: it is decoded again like a partial path, and turned away
+("low confidence") if the rival stays. Streams are cut into utterances by Endpointer, whose
+speech gate adapts to the background noise level. No network, no downloads.
 """
 
 from dataclasses import dataclass
@@ -51,6 +54,20 @@ VOICE_HEADS = {
     'ADJP -> CD NN': {1: ('finger',)}, 'NP -> DT NN': {1: ('hand', 'fingers', 'one')},
     'NP -> NN': {0: ('hand', 'fingers')},
 }
+
+#: The words that decide the command, and what each decides: a word deciding another value
+#: in the same place of the lattice is a rival command ("open" and "release" both open the
+#: hand, "three finger" is a tripod: no rivals). test_speech checks these against the NLU.
+DECIDING = {
+    'open': 'open', 'release': 'open', 'close': 'close', 'stop': 'stop',
+    'power': 'power_down', 'down': 'power_down', 'spherical': 'spherical',
+    'cylindrical': 'cylindrical', 'hook': 'hook', 'lateral': 'lateral', 'pinch': 'pinch',
+    'tripod': 'tripod', 'three': 'tripod', 'two': 'pinch',
+}
+
+#: A command whose deciding word has a lattice rival of this posterior or more is not acted
+#: on (SpeechRecognizer max_rival; chosen on the tuning voices, bench_language.py).
+MAX_RIVAL = 0.15
 
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
 PRONUNCIATIONS = 'pronunciations.txt'
@@ -138,10 +155,64 @@ class SpeechResult:
     reason: str = ''              # why not accepted
     audio_s: float = 0.0
     decode_s: float = 0.0
+    rival: float = 0.0            # the largest lattice posterior of a rival deciding word
+    rival_value: str = ''         # what that rival decides ('' when none)
 
     def to_dict(self):
         """Return the fields as a dict."""
         return dict(self.__dict__)
+
+
+def read_htk_lattice(text):
+    """Parse pocketsphinx's HTK SLF lattice text: ({node: (start s, word)}, [(from, to, p)]).
+
+    p is the link's posterior probability (pocketsphinx's forward-backward over the lattice
+    at its acoustic scale `ascale`); a link carries the word of its `from` node, from that
+    node's time to the `to` node's time.
+    """
+    nodes, links = {}, []
+    for line in text.splitlines():
+        if line.startswith(('I=', 'J=')):
+            f = dict(kv.split('=', 1) for kv in line.split() if '=' in kv)
+            if line.startswith('I='):
+                nodes[int(f['I'])] = (float(f['t']), f.get('W', '!NULL'))
+            else:
+                links.append((int(f['S']), int(f['E']), float(f.get('p', 0.0))))
+    return nodes, links
+
+
+def _base_word(word):
+    return re.sub(r'\(\d+\)$', '', word)
+
+
+def rivals(lattice, segments, deciding=None, skip=0):
+    """Return, per deciding word of the path, (word, its value's posterior, rival, rival's).
+
+    lattice: read_htk_lattice's (nodes, links); segments: the path's (word, start frame,
+    end frame) at 100 frames a second; the first `skip` words (the keyword) are not
+    commands. At the middle of each deciding word's segment, the posteriors of the lattice
+    links covering that time are summed per decided value (deciding: word -> value, default
+    DECIDING); the rival is the other value with the largest sum.
+    """
+    deciding = DECIDING if deciding is None else deciding
+    nodes, links = lattice
+    words = [(w, s, e) for w, s, e in segments if not w.startswith(('<', '['))][skip:]
+    out = []
+    for w, s, e in words:
+        value = deciding.get(_base_word(w))
+        if value is None:
+            continue
+        mid = (s + e + 1) / 200.0
+        mass = {}
+        for a, b, p in links:
+            t0, word = nodes[a]
+            t1 = nodes[b][0]
+            other = deciding.get(_base_word(word))
+            if other is not None and t0 <= mid < t1:
+                mass[other] = mass.get(other, 0.0) + p
+        rival = max(((p, v) for v, p in mass.items() if v != value), default=(0.0, ''))
+        out.append((_base_word(w), mass.get(value, 0.0), rival[1], rival[0]))
+    return out
 
 
 class SpeechRecognizer:
@@ -150,7 +221,7 @@ class SpeechRecognizer:
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
                  garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
-                 heads=None, **options):
+                 heads=None, max_rival=MAX_RIVAL, rival_retry=True, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -167,7 +238,8 @@ class SpeechRecognizer:
         check_alignment: a command is only accepted when its words can be force-aligned to
         the audio (see aligns); False skips the check.
         retry_empty: also retry when the search found no path at all (with the keyword
-        required, other speech then still needs the keyword's path to be accepted).
+        required, other speech then still needs the keyword's path to be accepted); True =
+        with every decoder of `retry`, a number n = with the first n of them only.
         accept: optional callable(text) -> bool, e.g. whether the NLU grounds the text to a
         command; text it refuses is not accepted and the utterance is retried like a
         partial path (None = every parsed hypothesis is accepted).
@@ -177,6 +249,14 @@ class SpeechRecognizer:
         spoken "hand" took 0.3-0.45 s; bench_language.py --set tuning). 0 = no check.
         heads: restrict the voice grammar's nouns, e.g. VOICE_HEADS (see make_jsgf; None =
         every noun the parser's grammar allows).
+        max_rival: a command whose deciding word (DECIDING: grasp type, open/close, stop,
+        power down) has a rival in the lattice (a word deciding something else at the same
+        time, see rivals) of posterior >= max_rival is not acted on (reason "low
+        confidence"); None = no such check (SpeechResult.rival is filled either way).
+        MAX_RIVAL (0.15) was chosen on the tuning voices: 3 of 4 wrong commands removed,
+        5 right ones lost (bench_language.py --set tuning).
+        rival_retry: such a command is decoded again with `retry` like a partial path
+        (False: rejected at once).
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -203,9 +283,13 @@ class SpeechRecognizer:
             path = (pronunciations if os.path.sep in pronunciations
                     else data_path(pronunciations))
             self.extra_prons = read_dictionary(path)
-        self.retry_empty = bool(retry_empty)
+        self.retry_empty = (len(tuple(retry or ())) if retry_empty is True
+                            else int(retry_empty or 0))
         self.min_keyword_s = float(min_keyword_s)
         self.accept = accept
+        self.max_rival = None if max_rival is None else float(max_rival)
+        self.rival_retry = bool(rival_retry)
+        self._lattice_dir = tempfile.TemporaryDirectory(prefix='amph_lattice_')
         self.aligner = (self._make_decoder(hmm, words, full_dict, search=False)
                         if check_alignment else None)
         self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
@@ -240,6 +324,7 @@ class SpeechRecognizer:
         d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
         hyp = d.hyp()
+        self._decoded = d  # whose lattice belongs to this hypothesis (see lattice)
         self.last_cmn = d.get_cmn(False)  # the cepstral mean the search ended with
         # (word, start frame, end frame) of the last decode, 100 frames a second
         self.last_seg = [(g.word, g.start_frame, g.end_frame) for g in (d.seg() or [])]
@@ -262,24 +347,61 @@ class SpeechRecognizer:
         if audio.size < RATE // 10:
             result.reason = 'too short (< 0.1 s)'
             return result
-        for dither, decoder in [(self.dither, self.decoder)] + self.retry:
+        for i, (dither, decoder) in enumerate([(self.dither, self.decoder)] + self.retry):
             result = SpeechResult(audio_s=audio.size / RATE)
             heard = self._dithered(audio, dither)
+            self._decoded = None
             self._interpret(self._decode(heard, decoder), result, at)
             if result.accepted and self.accept is not None and not self.accept(result.text):
                 result.accepted, result.text = False, ''
                 result.reason = f'not a command: {result.heard!r}'
+            if result.accepted:
+                self._check_rivals(decoder, result)
             if result.accepted and self.aligner is not None and not self.aligns(
                     heard, result.heard):
                 result.accepted, result.text = False, ''
                 result.reason = f'not aligned: {result.heard!r} does not fit the audio'
             result.decode_s = time.perf_counter() - t0
-            if (result.accepted or (not result.heard and not self.retry_empty)
+            if (result.accepted or (not result.heard and i >= self.retry_empty)
                     or result.reason.startswith('keyword')
                     or result.reason.startswith('not aligned')
+                    or (result.reason.startswith('low confidence') and not self.rival_retry)
                     or (self.keyword and not result.keyword and result.heard)):
                 break
         return result
+
+    def lattice(self, decoder=None):
+        """Return the last decode's word lattice as read_htk_lattice's (nodes, links).
+
+        Empty when the last hypothesis did not come from `decoder` (default the primary).
+        """
+        d = decoder or self.decoder
+        if getattr(self, '_decoded', None) is not d:
+            return {}, []
+        path = os.path.join(self._lattice_dir.name, 'last.slf')
+        try:
+            d.get_lattice().write_htk(path)
+        except (RuntimeError, AttributeError, TypeError):  # no lattice (no path at all)
+            return {}, []
+        with open(path) as f:
+            return read_htk_lattice(f.read())
+
+    def _check_rivals(self, decoder, result):
+        """Fill result.rival from the lattice; refuse the command when the rival is too strong.
+
+        The lattice is the one of the decode that produced `result` (call before the next).
+        """
+        found = rivals(self.lattice(decoder), self.last_seg, skip=len(self.keyword.split())
+                       if result.keyword else 0)
+        if not found:
+            return
+        word, own, value, rival = max(found, key=lambda r: r[3])
+        result.rival, result.rival_value = rival, value
+        if self.max_rival is not None and rival >= self.max_rival:
+            result.accepted, result.text = False, ''
+            result.reason = (f'low confidence: {word!r} in {result.heard!r} (posterior '
+                             f'{own:.2f}) has a rival deciding {value!r} ({rival:.2f} >= '
+                             f'{self.max_rival:.2f})')
 
     @staticmethod
     def _dithered(audio, dither):

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import Int16MultiArray, String
 
-from amph_language.speech import AudioError, load_wav, RATE, SpeechRecognizer
+from amph_language.speech import AudioError, load_wav, MAX_RIVAL, RATE, SpeechRecognizer
 
 
 class SpeechNode(Node):
@@ -38,11 +38,18 @@ class SpeechNode(Node):
             description='word that must precede a command; empty = none needed'))
         self.declare_parameter('block_s', 0.1, d(
             description='microphone block length in seconds'))
+        self.declare_parameter('max_rival', MAX_RIVAL, d(
+            description='a command whose deciding word (grasp type, open/close, stop, power '
+                        'down) has a rival command word in the lattice of at least this '
+                        'posterior is not published (logged as "low confidence"); <= 0 = '
+                        'no such check'))
         self.source = self.get_parameter('source').value
         if self.source not in ('microphone', 'files', 'topic'):
             raise ValueError(f'parameter source must be microphone, files or topic, '
                              f'not {self.source!r}')
-        self.recognizer = SpeechRecognizer(keyword=self.get_parameter('keyword').value)
+        max_rival = float(self.get_parameter('max_rival').value)
+        self.recognizer = SpeechRecognizer(keyword=self.get_parameter('keyword').value,
+                                           max_rival=max_rival if max_rival > 0 else None)
         qos = QoSProfile(depth=10)
         self.text_pub = self.create_publisher(String, '/speech/text', qos)
         self._audio = queue.Queue()
@@ -93,6 +100,8 @@ class SpeechNode(Node):
                 self.text_pub.publish(String(data=r.text))
                 self.get_logger().info(f'heard {r.text!r} ({r.decode_s * 1e3:.0f} ms for '
                                        f'{r.audio_s:.1f} s)')
+            elif r.reason.startswith('low confidence'):
+                self.get_logger().info(f'not acted on {r.heard!r}: {r.reason}')
             elif r.heard or r.reason:
                 self.get_logger().debug(f'ignored {r.heard!r}: {r.reason}')
 
