@@ -4,7 +4,8 @@ Subscribes /hand/setpoints (six motor targets), /hand/command (STOP freezes the 
 once) and /hand/status (motors_enabled=false disables them); publishes /hand/motor_states,
 /joint_states, /camera/image_raw and /sim/object; serves /sim/place_object and /sim/reset.
 /sim/place_object offers objects and /sim/check_hold judges the hand as grasp_trial does
-(amph_sim.trial.offer, check_hold). Physics runs in real time at `physics_rate_hz`,
+(amph_sim.trial.offer, check_hold: no sooner than trial.SETTLE_S after /hand/status said
+holding, as a trial waits). Physics runs in real time at `physics_rate_hz`,
 headless unless `gui` is true.
 
 With `publish_clock` the simulator is the system's clock: it publishes its physics time on
@@ -113,6 +114,7 @@ class SimulatorNode(Node):
                            hinge_friction=friction, solver_residual=residual)
         self.limits = load_postures().limits
         self._warned = {}
+        self._holding_since = None         # physics time the controller reported holding
 
         self.pub_motors = self.create_publisher(JointState, '/hand/motor_states',
                                                 qos_profile_sensor_data)
@@ -175,6 +177,11 @@ class SimulatorNode(Node):
             self.world.model.freeze()
 
     def _on_status(self, msg):
+        holding = msg.state == 'holding'
+        if holding and self._holding_since is None:
+            self._holding_since = self.world.sim_time    # /sim/check_hold waits from here
+        elif not holding:
+            self._holding_since = None
         if msg.motors_enabled != self.world.model.enabled:
             self.get_logger().info(
                 'motors ' + ('enabled' if msg.motors_enabled else 'disabled') + ' by status')
@@ -219,7 +226,8 @@ class SimulatorNode(Node):
 
     def _on_check_hold(self, request, response):
         del request
-        response.success, response.message = self.trial.check_hold(self.world)
+        response.success, response.message = self.trial.check_hold(
+            self.world, holding_since=self._holding_since)
         self._resync()                            # the check ran physics itself
         return response
 

@@ -220,14 +220,20 @@ def lift_and_shake(world, snapshot=None):
                 lifted=lifted)
 
 
-def check_hold(world):
+def check_hold(world, holding_since=None):
     """Judge the hand as it is, as a grasp trial does (the live simulator's hold test).
 
-    Waits (at most 1 s simulated) for the motors to stop, then lift_and_shake, exactly as
-    run_trial judges; lowers the hand back. Returns (held, message).
+    holding_since: the simulated time the controller reported holding; as execute_grasp
+    does, the grasp is judged no sooner than SETTLE_S after it. Then waits (at most 1 s
+    simulated) for the motors to stop and lift_and_shake, exactly as run_trial judges;
+    lowers the hand back. Returns (held, message).
     """
     if world.object_position() is None:
         return False, 'no object in front of the palm'
+    if holding_since is not None:
+        remaining = holding_since + SETTLE_S - world.sim_time
+        if remaining > 0:
+            world.step(int(math.ceil(remaining / world.timestep)))
     settle(world)
     result = lift_and_shake(world)
     lift_hand(world, result['lifted'], -LIFT_M)

@@ -189,7 +189,8 @@ def test_place_offers_the_object_as_a_grasp_trial_does(ros):
     finally:
         world.close()
     assert math.dist(live, offline) < 0.003
-    assert max(abs(angles[j] - open_angles[j]) for j in angles) < 0.05
+    moved = {j: round(angles[j] - open_angles[j], 3) for j in angles}
+    assert max(abs(v) for v in moved.values()) < 0.05, moved
     assert call(probe.place, PlaceObject.Request(object_name='')).success
 
 
@@ -263,13 +264,15 @@ def test_publish_clock_makes_the_physics_time_the_systems_clock():
     sim = SimulatorNode(context=context, parameter_overrides=[
         Parameter('camera_width', value=80), Parameter('camera_height', value=60),
         Parameter('camera_fps', value=20.0), Parameter('publish_clock', value=True),
-        Parameter('real_time_factor', value=0.5)])     # physics at half the wall clock
+        Parameter('real_time_factor', value=0.5)],     # physics at half the wall clock
+        # the module's simulator still publishes /camera/image_raw (wall-clock stamps)
+        cli_args=['--ros-args', '-r', '/camera/image_raw:=/clock_test/image'])
     follower = Node('follower', context=context, parameter_overrides=[
         Parameter('use_sim_time', value=True)])
     clocks, stamps = [], []
     follower.create_subscription(Clock, '/clock', lambda m: clocks.append(
         m.clock.sec + 1e-9 * m.clock.nanosec), QoSProfile(depth=50))
-    follower.create_subscription(Image, '/camera/image_raw', lambda m: stamps.append(
+    follower.create_subscription(Image, '/clock_test/image', lambda m: stamps.append(
         m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), qos_profile_sensor_data)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(sim)
@@ -282,7 +285,7 @@ def test_publish_clock_makes_the_physics_time_the_systems_clock():
         assert all(b >= a for a, b in zip(clocks, clocks[1:])), 'time never runs backwards'
         assert 0.6 < clocks[-1] < 1.4, 'physics time, at half the wall clock'
         assert abs(clocks[-1] - sim.world.sim_time) < 0.02   # the latest tick may be queued
-        assert all(0 < s <= clocks[-1] + 1e-9 for s in stamps), 'frames in physics time'
+        assert all(0 < s <= sim.world.sim_time for s in stamps), 'frames in physics time'
         now = follower.get_clock().now().nanoseconds * 1e-9
         assert abs(now - clocks[-1]) < 0.05, 'a use_sim_time node follows the physics'
         before = sim.world.sim_time
