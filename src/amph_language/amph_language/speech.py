@@ -221,7 +221,8 @@ class SpeechRecognizer:
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
                  garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
-                 heads=None, max_rival=MAX_RIVAL, rival_retry=True, **options):
+                 heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
+                 **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -257,6 +258,11 @@ class SpeechRecognizer:
         5 right ones lost (bench_language.py --set tuning).
         rival_retry: such a command is decoded again with `retry` like a partial path
         (False: rejected at once).
+        rival_align: before turning such a command away, force-align its words and the
+        words with the rival in place of the deciding word (a word of the rival's value and
+        of the same part of speech), scoring every senone of every frame so that the two
+        scores compare; the command is acted on when its own words score higher. Measured
+        on the tuning voices and not adopted: it let all 4 wrong commands through.
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -292,6 +298,8 @@ class SpeechRecognizer:
         self._lattice_dir = tempfile.TemporaryDirectory(prefix='amph_lattice_')
         self.aligner = (self._make_decoder(hmm, words, full_dict, search=False)
                         if check_alignment else None)
+        self.rival_aligner = (self._make_decoder(hmm, words, full_dict, search=False,
+                                                 compallsen=True) if rival_align else None)
         self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
                                           **options)
         self.retry = []
@@ -356,7 +364,7 @@ class SpeechRecognizer:
                 result.accepted, result.text = False, ''
                 result.reason = f'not a command: {result.heard!r}'
             if result.accepted:
-                self._check_rivals(decoder, result)
+                self._check_rivals(decoder, result, heard)
             if result.accepted and self.aligner is not None and not self.aligns(
                     heard, result.heard):
                 result.accepted, result.text = False, ''
@@ -386,7 +394,40 @@ class SpeechRecognizer:
         with open(path) as f:
             return read_htk_lattice(f.read())
 
-    def _check_rivals(self, decoder, result):
+    def alignment_score(self, audio, text):
+        """Return the forced-alignment score of `text` on `audio` (all senones), else None."""
+        d = self.rival_aligner
+        if self.last_cmn:
+            d.set_cmn(self.last_cmn)
+        try:
+            d.set_align_text(text)
+        except RuntimeError:
+            return None
+        d.start_utt()
+        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        return hyp.score if hyp is not None and hyp.hypstr.split() == text.split() else None
+
+    def _outscores(self, audio, heard, word, value):
+        """Return whether `heard` aligns better than with each rival word for `word`."""
+        tags = set(self.grammar.lexicon.get(word, ()))
+        others = [w for w, v in DECIDING.items() if v == value
+                  and tags & set(self.grammar.lexicon.get(w, ()))]
+        if not others:
+            return False
+        words = heard.split()
+        i = max(k for k, w in enumerate(words) if w == word)
+        own = self.alignment_score(audio, heard)
+        if own is None:
+            return False
+        for other in others:
+            score = self.alignment_score(audio, ' '.join(words[:i] + [other] + words[i + 1:]))
+            if score is not None and score >= own:
+                return False
+        return True
+
+    def _check_rivals(self, decoder, result, audio=None):
         """Fill result.rival from the lattice; refuse the command when the rival is too strong.
 
         The lattice is the one of the decode that produced `result` (call before the next).
@@ -398,6 +439,9 @@ class SpeechRecognizer:
         word, own, value, rival = max(found, key=lambda r: r[3])
         result.rival, result.rival_value = rival, value
         if self.max_rival is not None and rival >= self.max_rival:
+            if (self.rival_aligner is not None
+                    and self._outscores(audio, result.heard, word, value)):
+                return
             result.accepted, result.text = False, ''
             result.reason = (f'low confidence: {word!r} in {result.heard!r} (posterior '
                              f'{own:.2f}) has a rival deciding {value!r} ({rival:.2f} >= '

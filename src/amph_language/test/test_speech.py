@@ -378,3 +378,22 @@ def test_a_low_confidence_command_is_decoded_again(monkeypatch):
     result = rec.recognize(audio)
     assert len(calls) == 2 and result.accepted and result.text.startswith('close'), result
     assert calls == [rec.decoder, rec.decoder] and result.rival == pytest.approx(0.05)
+
+
+def test_rival_align_acts_when_the_words_outscore_the_rival(monkeypatch):
+    rec = SpeechRecognizer(keyword='hand', max_rival=0.15, rival_retry=False, rival_align=True)
+    audio = synthesise('hand, close the hand', 'en-us', 160)
+    monkeypatch.setattr(rec, 'lattice',
+                        lambda _decoder=None: _rival_lattice(rec, 'close', 'open', 0.4))
+    heard = rec._dithered(audio, rec.dither)
+    path = rec.recognize(audio).heard
+    assert path.startswith('hand close')
+    said = rec.alignment_score(heard, path)
+    assert said > rec.alignment_score(heard, path.replace('close', 'open'))
+    result = rec.recognize(audio)   # "close" aligns better than "open": acted on
+    assert result.accepted and result.text.startswith('close'), result
+    # the spoken words lose to the rival: turned away
+    monkeypatch.setattr(rec, 'alignment_score',
+                        lambda _audio, text: 1.0 if 'open' in text else 0.5)
+    result = rec.recognize(audio)
+    assert not result.accepted and result.reason.startswith('low confidence'), result
