@@ -30,8 +30,10 @@ GRASP_GAP = 0.006
 STAND_SIZE = 0.012
 FINGER_FRICTION = 1.2
 CAMERA_FOV = 75.0
-#: Rolling friction of the fingers (and the objects: objects.ROLLING_FRICTION), m.
-ROLLING_FRICTION = 1e-4
+#: Rolling friction of the fingers and the objects (a World sets it on an object whose URDF
+#: has objects.ROLLING_FRICTION, 1e-4), m; 1e-4 before: 0 spares every contact point its two
+#: rolling-friction solver rows (see World).
+ROLLING_FRICTION = 0.0
 #: Bullet's contactBreakingThreshold (its default; process-wide, see World).
 CONTACT_THRESHOLD = 0.02
 #: Bullet's solverResidualThreshold: the solver stops once the squares of the velocity
@@ -40,8 +42,8 @@ CONTACT_THRESHOLD = 0.02
 SOLVER_RESIDUAL = 0.1
 #: Collide the finger links as Bullet's exact cylinders (URDF_USE_IMPLICIT_CYLINDER), padded
 #: to the surface of pybullet's default for a URDF cylinder (a convex hull of 2 x 32 points
-#: with a 1 mm margin round it, what False keeps): the same fingers, cheaper contacts (see
-#: World). Not the default yet: see World.
+#: with a 1 mm margin round it, what False keeps): the same fingers, cheaper contacts, but
+#: no faster once rolling friction is off (see World).
 IMPLICIT_CYLINDERS = False
 
 
@@ -150,18 +152,21 @@ class World:
         defaults (up to 50 iterations, stopping early once an iteration's residual is
         below solver_residual, SOLVER_RESIDUAL: holding the mug, 17 iterations on average
         where 1e-3 took 41 (half of the steps all 50), 1.3x faster, the grasps as good;
-        hinge friction as velocity motors; rolling friction
-        ROLLING_FRICTION on the fingers and the object, 0 drops its two solver rows per
-        contact; contact_threshold is Bullet's contactBreakingThreshold, 0.02: the margin
-        of every bounding box and the scale of how far apart contact points are made and
-        kept before bodies touch, 0.002 makes them only at touching). The grasp outcomes
+        hinge friction as velocity motors; rolling friction ROLLING_FRICTION, 0, on the
+        fingers and the object: holding the mug that spares 25 of 97 rows a step, the mug
+        routine 12.7x real time where 1e-4 ran 10.9x (thread CPU, median of 14 seeded
+        rounds), every grasp pair still at 18/20 or more; contact_threshold is Bullet's
+        contactBreakingThreshold, 0.02: the margin of every bounding box and the scale of
+        how far apart contact points are made and kept before bodies touch, 0.002 makes
+        them only at touching). The grasp outcomes
         are chaotic in these settings: bench/bench_sim.py measures what each one buys and
         costs. contact_threshold is process-wide in Bullet (gContactBreakingThreshold):
         every World sets it, so the latest World's value holds for all of a process.
         implicit_cylinders (default IMPLICIT_CYLINDERS, False: pybullet's hulls): the finger
         cylinders collide as exact cylinders hand_model.URDF_MARGIN (1 mm) wider and longer
         than they look, which is where the hulls collide, so the fingers keep their
-        surface; the mug routine is 8 % faster (median of 14 seeded rounds), the grasps hold
+        surface; with rolling friction 1e-4 the mug routine ran 8 % faster (11.2x vs 10.4x,
+        median of 14 seeded rounds), without it no faster (12.8x vs 12.7x); the grasps hold
         as well (bench/bench_sim.py's implicit_cylinders and hull_cylinders settings), but a
         hand's joints 0.1 s after an offer differ by up to 0.07 rad from the hulls'.
         """
