@@ -2,12 +2,13 @@
 
     python bench/bench_vision.py --data out/render/train --test out/render/test
     python bench/bench_vision.py            # no data: synthetic shapes (reported as such)
-    python bench/bench_vision.py --data D --test T --arch cnn cnn:fixed-0 paper_mlp
+    python bench/bench_vision.py --data D --test T --arch cnn cnn:exposure-1 paper_mlp --speed-all
     python bench/bench_vision.py --data D --validate 4 --arch cnn   # choose on D only
 
 An --arch entry NAME:PREPROCESSING runs that network on another preprocessing of the images
-(e.g. cnn:fixed-0, the path before auto-exposure) for comparison in the same run; speed and
-memory are measured for the plain names (the current preprocessing).
+(e.g. cnn:exposure-1, the full view alone, or cnn:fixed-0, the path before auto-exposure) for
+comparison in the same run; speed and memory are measured for the plain names (the current
+preprocessing), and for NAME:PREPROCESSING entries too with --speed-all.
 
 Trains each model (the default CNN, the paper's MLP baseline) on six objects, then adds
 banana examples 20 at a time (fast adaptation) up to 120, evaluating all seven objects on
@@ -349,7 +350,9 @@ def plot(result, path):
                 px = sorted(PAPER[obj])
                 ax.plot(px, [PAPER[obj][k] for k in px], 'x--', color=line.get_color(),
                         alpha=0.6, label=f'{obj} (paper)')
-        ax.set_title(f'{arch}: p(desired grasp) on held-out views')
+        prep = result['models'][arch].get('preprocessing', '')
+        name = arch if ':' in arch or not prep else f'{arch} ({prep})'
+        ax.set_title(f'{name}: p(desired grasp) on held-out views', fontsize=10)
         ax.set_xlabel(f'{NEW_OBJECT} examples added')
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)

@@ -14,7 +14,7 @@ from amph_perception.vision.calibration import (expected_calibration_error, fit_
 from amph_perception.vision.classifier import GraspClassifier, logits_of, posteriors_of
 from amph_perception.vision.model_io import FORMAT, model_from_bytes, model_to_bytes, ModelInfo
 from amph_perception.vision.models import build_model
-from amph_perception.vision.preprocess import preprocess_batch
+from amph_perception.vision.preprocess import channels_of, preprocess_batch, PREPROCESSING
 from amph_perception.vision.trainer import Recipe, train_default, train_paper
 
 torch.set_num_threads(1)
@@ -57,7 +57,8 @@ def test_ece_and_reliability_measure_the_gap():
 def test_temperature_travels_in_the_file_and_scales_the_published_posteriors():
     torch.manual_seed(0)
     model = build_model('cnn').eval()
-    x = np.random.default_rng(1).normal(0, 1, (4, 3, 60, 80)).astype(np.float32)
+    x = np.random.default_rng(1).normal(0, 1, (4, channels_of(PREPROCESSING), 60, 80)).astype(
+        np.float32)
     views = logits_of(model, x)
     assert len(views) == 2  # the image and its mirror
     model.temperature = 0.25
@@ -81,7 +82,7 @@ def _old_file(model, extra=None):
 
 def test_older_files_load_uncalibrated_and_bad_temperatures_are_refused():
     torch.manual_seed(0)
-    model = build_model('cnn').eval()
+    model = build_model('cnn', 3).eval()  # older files are 3-channel, fixed-0
     loaded, info = model_from_bytes(_old_file(model))
     assert info.temperature == 1.0 and not info.calibrated
     x = np.random.default_rng(2).normal(0, 1, (2, 3, 60, 80)).astype(np.float32)
@@ -104,7 +105,8 @@ def test_training_calibrates_on_the_held_out_split():
     cal = res.metrics['calibration']
     assert cal['source'] == 'held-out split' and cal['n'] == res.metrics['n_test']
     assert res.model.temperature == cal['temperature'] != 1.0
-    assert cal['ece_after'] == pytest.approx(res.metrics['ece'])
+    # The same ECE (float32 against float64 softmax: equal to ~1e-9).
+    assert cal['ece_after'] == pytest.approx(res.metrics['ece'], abs=1e-6)
     # Nothing held out: calibrated on new placements and lighting of the training images.
     res = train_default(x, y, Recipe('cnn', epochs=2, batch_size=16), holdout=0)
     assert res.metrics['calibration']['source'] == 'augmented training views'

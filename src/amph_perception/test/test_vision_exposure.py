@@ -21,6 +21,7 @@ from amph_perception.vision.retrain import RetrainEngine
 from amph_perception.vision.versions import ModelVersions
 
 torch.set_num_threads(1)
+EXPOSURE = 'exposure-1'  # the 80x60 auto-exposed view alone, 3 channels
 
 
 def _scene(seed=0, top=120):
@@ -30,7 +31,9 @@ def _scene(seed=0, top=120):
 def test_a_dim_and_a_bright_exposure_of_one_scene_give_the_same_input():
     scene = _scene()
     dim = (scene * 0.5).round().astype(np.uint8)
-    x, x_dim = preprocess(scene), preprocess(dim)
+    x, x_dim = preprocess(scene, EXPOSURE), preprocess(dim, EXPOSURE)
+    # The current path (full and centre view, one gain) too.
+    assert np.abs(preprocess(scene) - preprocess(dim)).mean() < 0.02
     # Equal up to the rounding of the dim image's pixels (amplified by the gain).
     assert np.abs(x - x_dim).mean() < 0.02 and np.abs(x - x_dim).max() < 0.1
     # Without auto-exposure (the legacy path) they are far apart.
@@ -93,7 +96,7 @@ def test_new_files_name_their_preprocessing():
 
 def test_older_files_load_and_run_with_the_preprocessing_they_were_trained_with():
     torch.manual_seed(0)
-    model = build_model('cnn').eval()
+    model = build_model('cnn', 3).eval()  # a file from before auto-exposure: 3 channels
     loaded, info = model_from_bytes(_file(model))
     assert info.preprocessing == LEGACY_PREPROCESSING and info.calibrated
     assert 'older preprocessing' in info.warning and '\n' not in info.warning
@@ -105,7 +108,8 @@ def test_older_files_load_and_run_with_the_preprocessing_they_were_trained_with(
     want = posteriors_of(loaded, old_inputs)[0]
     assert np.allclose(clf.predict(img).posteriors, want, atol=1e-6)
     assert np.allclose(clf.posteriors([img])[0], want, atol=1e-6)
-    assert not np.allclose(posteriors_of(loaded, preprocess_batch([img]))[0], want, atol=1e-4)
+    assert not np.allclose(posteriors_of(loaded, preprocess_batch([img], EXPOSURE))[0], want,
+                           atol=1e-4)
     # Saved again, it still says what it was trained with.
     again, info2 = model_from_bytes(model_to_bytes(loaded, ModelInfo('cnn', 'v2')))
     assert info2.preprocessing == LEGACY_PREPROCESSING
@@ -120,7 +124,7 @@ def test_adapting_an_older_model_keeps_its_preprocessing(tmp_path):
     engine = RetrainEngine(store, ModelVersions(tmp_path / 'models'), 'cnn', epochs=1,
                            holdout=0.25, adapt_newest=3)
     torch.manual_seed(0)
-    engine.load_current(_file(build_model('cnn').eval()))
+    engine.load_current(_file(build_model('cnn', 3).eval()))
     adapted = engine.adapt()
     assert model_from_bytes(adapted.data)[1].preprocessing == LEGACY_PREPROCESSING
     full = engine.full()
@@ -132,7 +136,7 @@ def test_classify_warns_once_about_an_older_file_and_classifies(tmp_path, capsys
     from amph_perception.vision.preprocess import encode_png
     torch.manual_seed(0)
     model_path = tmp_path / 'old.safetensors'
-    model_path.write_bytes(_file(build_model('cnn').eval()))
+    model_path.write_bytes(_file(build_model('cnn', 3).eval()))
     image = tmp_path / 'scene.png'
     image.write_bytes(encode_png(_scene(1)))
     assert classify_cli.main(['--model', str(model_path), str(image), '--json']) == 0

@@ -11,6 +11,7 @@ from amph_perception.vision.classifier import GraspClassifier
 from amph_perception.vision.model_io import (load_model_file, model_from_bytes,
                                              model_to_bytes, ModelInfo, save_model_file)
 from amph_perception.vision.models import build_model
+from amph_perception.vision.preprocess import channels_of, PREPROCESSING
 
 torch.set_num_threads(1)
 
@@ -23,7 +24,7 @@ def test_round_trip_gives_identical_outputs(arch):
     loaded, info = model_from_bytes(data)
     assert info.architecture == arch and info.version == 'v0007-test'
     assert info.metrics['accuracy'] == 0.5
-    x = torch.randn(3, 3, 60, 80)
+    x = torch.randn(3, channels_of(PREPROCESSING), 60, 80)
     with torch.no_grad():
         assert torch.equal(model(x), loaded(x))
     clf = GraspClassifier.from_bytes(data)

@@ -17,7 +17,7 @@ def _batch(n, seed):
 
 def test_cnn_head_sees_colour_statistics_and_three_scales():
     torch.manual_seed(0)
-    model = build_model('cnn').eval()
+    model = build_model('cnn', 3).eval()
     x = _batch(2, 0)
     with torch.no_grad():
         feats = model.embed(x)
@@ -36,7 +36,7 @@ def test_cnn_posteriors_average_the_mirror_and_mlp_does_not():
     torch.manual_seed(1)
     x = _batch(3, 1).numpy()
     mirrored = x[:, :, :, ::-1].copy()
-    cnn = build_model('cnn').eval()
+    cnn = build_model('cnn', 3).eval()
     assert np.allclose(posteriors_of(cnn, x), posteriors_of(cnn, mirrored), atol=1e-5)
     with torch.no_grad():
         plain = torch.softmax(cnn(torch.as_tensor(x)), dim=1).numpy()

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from amph_perception.vision.preprocess import (HEIGHT, WIDTH, encode_png, image_from_fields,
-                                               load_image, preprocess, preprocess_batch)
+from amph_perception.vision.preprocess import (channels_of, encode_png, HEIGHT,
+                                               image_from_fields, load_image, preprocess,
+                                               preprocess_batch, PREPROCESSING, WIDTH)
 
 
 def _rgb(h=30, w=40, seed=0):
@@ -46,7 +47,7 @@ def test_bad_images_are_refused_with_one_line(args, word):
 
 def test_preprocess_shape_range_and_determinism():
     x = preprocess(_rgb(120, 160))
-    assert x.shape == (3, HEIGHT, WIDTH) and x.dtype == np.float32
+    assert x.shape == (channels_of(PREPROCESSING), HEIGHT, WIDTH) and x.dtype == np.float32
     assert -2.01 <= x.min() and x.max() <= 2.01
     assert np.array_equal(x, preprocess(_rgb(120, 160)))
     # A uniform image maps to one value per channel; red differs from blue.
@@ -54,7 +55,7 @@ def test_preprocess_shape_range_and_determinism():
     red[:, :, 0] = 255
     xr = preprocess(red)
     assert np.allclose(xr[0], 2.0) and np.allclose(xr[2], -2.0)
-    assert preprocess_batch([]).shape == (0, 3, HEIGHT, WIDTH)
+    assert preprocess_batch([]).shape == (0, channels_of(PREPROCESSING), HEIGHT, WIDTH)
 
 
 def test_png_round_trip_and_unreadable_files(tmp_path):

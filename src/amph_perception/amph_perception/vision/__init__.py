@@ -1,10 +1,10 @@
 """Vision core of the grasp classifier (no rclpy).
 
-preprocess: image conversion and the one preprocessing path (80x60 RGB, auto-exposure,
-normalised); models: the paper's MLP and the default CNN; model_io: safetensors
-(de)serialisation; classifier: inference; dataset: the example store; collector:
-label-to-frame pairing; trainer: training, evaluation and fast adaptation; camera: frame
-sources over OpenCV.
+preprocess: image conversion and the one preprocessing path (80x60 RGB full view and the
+native-resolution centre of the 160x120 frame, auto-exposed, normalised); models: the paper's
+MLP and the default CNN; model_io: safetensors (de)serialisation; classifier: inference;
+dataset: the example store; collector: label-to-frame pairing; trainer: training, evaluation
+and fast adaptation; camera: frame sources over OpenCV.
 """
 
 #: Objects of the paper and the grasp the paper assigns to each.

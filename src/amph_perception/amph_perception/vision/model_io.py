@@ -21,8 +21,8 @@ from safetensors.torch import save as st_save
 
 from amph_perception.vision.models import ARCHITECTURES, build_model
 from amph_perception.vision.preprocess import (CENTRE_PREPROCESSING, channels_of,
-                                               check_preprocessing, LEGACY_PREPROCESSING,
-                                               PREPROCESSING)
+                                               check_preprocessing, EXPOSURE_PREPROCESSING,
+                                               LEGACY_PREPROCESSING, PREPROCESSING)
 
 FORMAT = 'amph-grasp-model-1'
 #: Largest header accepted (bytes); a real header is a few kB.
@@ -55,7 +55,7 @@ class ModelInfo:
 
 
 #: What an older preprocessing lacks, for the note.
-_LACKS = {LEGACY_PREPROCESSING: 'no auto-exposure', 'exposure-1': 'no centre view'}
+_LACKS = {LEGACY_PREPROCESSING: 'no auto-exposure', EXPOSURE_PREPROCESSING: 'no centre view'}
 
 
 def preprocessing_note(preprocessing):
@@ -86,7 +86,8 @@ def preprocessing_of(model):
     need = input_channels(model)
     if need in (None, channels_of(PREPROCESSING)):
         return PREPROCESSING
-    return CENTRE_PREPROCESSING if need == channels_of(CENTRE_PREPROCESSING) else 'exposure-1'
+    return (CENTRE_PREPROCESSING if need == channels_of(CENTRE_PREPROCESSING)
+            else EXPOSURE_PREPROCESSING)
 
 
 def model_to_bytes(model, info):

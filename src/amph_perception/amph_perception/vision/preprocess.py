@@ -1,17 +1,17 @@
 """Image conversion and the single preprocessing path used in training and inference.
 
-The path: resize to 80x60 (area), scale to 0..1, auto-exposure (one gain for the whole image
-so its centre-weighted mean brightness reaches EXPOSURE_TARGET, as a camera's automatic
-exposure does; the gain is limited to EXPOSURE_GAIN and highlights saturate), then the fixed
-normalisation (MEAN, STD). Each model file names the preprocessing it was trained with;
+The current path, "exposure-1-centre": the frame is first brought to 160x120 (FRAME_WIDTH x
+FRAME_HEIGHT); the 80x60 full view is its area-resize and the centre 80x60 of the frame, at
+full resolution, follows as three more channels (6, 60, 80), so a small object in the middle
+(the dice) keeps twice the pixels. Both views are scaled to 0..1 and auto-exposed with the
+full view's gain (one gain so its centre-weighted mean brightness reaches EXPOSURE_TARGET, as
+a camera's automatic exposure does; limited to EXPOSURE_GAIN, highlights saturate), then
+normalised (MEAN, STD). The paper's MLP reads only the first three channels (the full view).
+
+Each model file names the preprocessing it was trained with and is run with it: the one
+before, "exposure-1", is the full view alone (resize to 80x60, auto-exposure, 3 channels);
 files from before auto-exposure name none and are run with LEGACY_PREPROCESSING (no
 auto-exposure), so they still give the answers they gave.
-
-"exposure-1-centre" adds a second view: the frame is first brought to 160x120 (FRAME_WIDTH x
-FRAME_HEIGHT), the 80x60 full view is its area-resize and the centre 80x60 of the 160x120
-frame, at full resolution, follows as three more channels (6, 60, 80); both views are
-auto-exposed with the full view's gain, so a small object in the middle (the dice) keeps
-twice the pixels. The paper's MLP reads only the first three channels (the full view).
 """
 
 import os
@@ -25,13 +25,15 @@ HEIGHT = 60
 #: Normalisation applied after scaling to 0..1.
 MEAN = 0.5
 STD = 0.25
-#: Name of the current preprocessing (stored in every model file).
-PREPROCESSING = 'exposure-1'
 #: The preprocessing of model files that name none (written before auto-exposure).
 LEGACY_PREPROCESSING = 'fixed-0'
+#: The 80x60 view auto-exposed, 3 channels (the default before the centre view).
+EXPOSURE_PREPROCESSING = 'exposure-1'
 #: Full view plus the native-resolution centre of a 160x120 frame, 6 channels.
 CENTRE_PREPROCESSING = 'exposure-1-centre'
-PREPROCESSINGS = (LEGACY_PREPROCESSING, 'exposure-1', CENTRE_PREPROCESSING)
+#: Name of the current preprocessing (stored in every model file).
+PREPROCESSING = CENTRE_PREPROCESSING
+PREPROCESSINGS = (LEGACY_PREPROCESSING, EXPOSURE_PREPROCESSING, CENTRE_PREPROCESSING)
 #: The frame size the centre view is cut from (any input is resized to it first).
 FRAME_WIDTH = 2 * WIDTH
 FRAME_HEIGHT = 2 * HEIGHT
