@@ -320,6 +320,7 @@ def _settings():
         'no_hinge_friction': dict(hinge_friction=False),
         'no_rolling_friction': dict(rolling_friction=0.0),
         'rolling_1e-4': dict(rolling_friction=1e-4),
+        'no_spinning_friction': dict(spinning_friction=0.0),
         'contact_threshold_2mm': dict(contact_threshold=0.002),
         'no_rolling_2mm': dict(rolling_friction=0.0, contact_threshold=0.002),
         'pids_120hz': dict(hand_params=HandParams(pid_divider=2)),
@@ -339,7 +340,7 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'residual_1e-2', 'residual_1e-1', 'iterations_30', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'rolling_1e-4', 'contact_threshold_2mm',
             'no_rolling_2mm', 'pids_120hz', 'fast', 'fastest', 'implicit_cylinders',
-            'hull_cylinders', 'explicit_hinge_friction')
+            'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction')
 
 
 def rtf_section():

@@ -34,6 +34,8 @@ CAMERA_FOV = 75.0
 #: has objects.ROLLING_FRICTION, 1e-4), m; 1e-4 before: 0 spares every contact point its two
 #: rolling-friction solver rows (see World).
 ROLLING_FRICTION = 0.0
+#: Spinning (torsional) friction of the fingers, m (an object's is its URDF's, 0.001).
+SPINNING_FRICTION = 0.003
 #: Bullet's contactBreakingThreshold (its default; process-wide, see World).
 CONTACT_THRESHOLD = 0.02
 #: Bullet's solverResidualThreshold: the solver stops once the squares of the velocity
@@ -144,7 +146,7 @@ class World:
     def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
                  solver_iterations=50, hinge_friction=True, solver_residual=SOLVER_RESIDUAL,
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
-                 implicit_cylinders=IMPLICIT_CYLINDERS):
+                 implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -169,6 +171,8 @@ class World:
         median of 14 seeded rounds), without it no faster (12.8x vs 12.7x); the grasps hold
         as well (bench/bench_sim.py's implicit_cylinders and hull_cylinders settings), but a
         hand's joints 0.1 s after an offer differ by up to 0.07 rad from the hulls'.
+        spinning_friction: None, the fingers' SPINNING_FRICTION and each object's own; a
+        number sets both (0 spares every contact point its spinning-friction row).
         """
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
@@ -181,6 +185,7 @@ class World:
                                      contactBreakingThreshold=float(contact_threshold),
                                      physicsClientId=c)
         self.rolling_friction = float(rolling_friction)
+        self.spinning_friction = None if spinning_friction is None else float(spinning_friction)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.001),
                                          rgbaColor=(0.55, 0.5, 0.45, 1), physicsClientId=c)
@@ -225,7 +230,9 @@ class World:
                                      physicsClientId=c)
         for i in list(self.link_index.values()) + [-1]:
             pb.changeDynamics(self.hand, i, lateralFriction=FINGER_FRICTION,
-                              spinningFriction=0.003, rollingFriction=self.rolling_friction,
+                              spinningFriction=(SPINNING_FRICTION if spinning_friction is None
+                                                else self.spinning_friction),
+                              rollingFriction=self.rolling_friction,
                               jointDamping=0.0, physicsClientId=c)
             # The hand never reaches the floor (it hangs 45 cm up and only lifts); the
             # infinite plane would otherwise be a collision pair of every link each step.
@@ -336,6 +343,9 @@ class World:
                                   physicsClientId=self.client)
         if self.rolling_friction != objects.ROLLING_FRICTION:
             pb.changeDynamics(self.object, -1, rollingFriction=self.rolling_friction,
+                              physicsClientId=self.client)
+        if self.spinning_friction is not None:
+            pb.changeDynamics(self.object, -1, spinningFriction=self.spinning_friction,
                               physicsClientId=self.client)
         self.object_name = spec.name
         self._object_meta = paths['meta']
