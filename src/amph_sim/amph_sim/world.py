@@ -156,8 +156,9 @@ class World:
         where 1e-3 took 41 (half of the steps all 50), 1.3x faster, the grasps as good;
         hinge friction as velocity motors; rolling friction ROLLING_FRICTION, 0, on the
         fingers and the object: holding the mug that spares 25 of 97 rows a step, the mug
-        routine 12.7x real time where 1e-4 ran 10.9x (thread CPU, median of 14 seeded
-        rounds), every grasp pair still at 18/20 or more; contact_threshold is Bullet's
+        routine 14.5x real time where 1e-4 ran 12.6x (thread CPU, median of 14 seeded
+        rounds, load 0.3-0.9; 12.7x vs 10.9x at load 5), every grasp pair still at 18/20
+        or more; contact_threshold is Bullet's
         contactBreakingThreshold, 0.02: the margin of every bounding box and the scale of
         how far apart contact points are made and kept before bodies touch, 0.002 makes
         them only at touching). The grasp outcomes
