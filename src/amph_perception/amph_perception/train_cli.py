@@ -15,6 +15,8 @@ import time
 
 from amph_common import GRASPS
 
+from amph_perception.vision.preprocess import PREPROCESSING, PREPROCESSINGS
+
 
 class _CliError(Exception):
     pass
@@ -76,7 +78,7 @@ def run(args):
     if args.epochs is not None:
         recipe.epochs = args.epochs
     progress = _progress_bar(sys.stderr) if sys.stderr.isatty() and not args.quiet else None
-    x = preprocess_batch(images)
+    x = preprocess_batch(images, args.preprocessing)
     try:
         if args.arch == 'paper_mlp':
             result = train_paper(x, labels, recipe, folds=args.folds, progress=progress)
@@ -87,7 +89,8 @@ def run(args):
     metrics = dict(result.metrics, skipped=len(skipped), data=os.path.abspath(args.data))
     version = args.version or f'{args.arch}-{time.strftime("%Y%m%d-%H%M%S")}'
     try:
-        save_model_file(args.out, result.model, ModelInfo(args.arch, version, GRASPS, metrics))
+        save_model_file(args.out, result.model, ModelInfo(args.arch, version, GRASPS, metrics,
+                                                          preprocessing=args.preprocessing))
     except OSError as exc:
         raise _CliError(f'cannot write {args.out}: {exc.strerror or exc}') from None
     return {'model': os.path.abspath(args.out), 'version': version, 'architecture': args.arch,
@@ -108,6 +111,10 @@ def main(argv=None):
     parser.add_argument('--out', required=True, help='model file to write (safetensors)')
     parser.add_argument('--arch', choices=('cnn', 'paper_mlp'), default='cnn',
                         help='cnn (default recipe) or paper_mlp (the paper protocol)')
+    parser.add_argument('--preprocessing', choices=PREPROCESSINGS, default=PREPROCESSING,
+                        help='how frames become network inputs (default %(default)s: the '
+                        '80x60 view plus the centre at full resolution; exposure-1: the 80x60 '
+                        'view only, as before)')
     parser.add_argument('--epochs', type=int, default=None, help='override the epochs')
     parser.add_argument('--folds', type=int, default=5, help='paper protocol folds')
     parser.add_argument('--seed', type=int, default=0)

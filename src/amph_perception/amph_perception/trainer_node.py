@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import load_model_file, model_to_bytes
 from amph_perception.vision.models import ARCHITECTURES
+from amph_perception.vision.preprocess import PREPROCESSING, PREPROCESSINGS
 from amph_perception.vision.retrain import RetrainEngine, RetrainError
 from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
 from amph_perception.vision.versions import ModelVersions
@@ -54,6 +55,9 @@ class TrainerNode(Node):
                         'is empty')
         train_on_start = param('train_on_start', False, 'run a FULL retrain at start when '
                                'there is no model yet')
+        preprocessing = param('preprocessing', PREPROCESSING, 'preprocessing of a FULL '
+                              f'retrain ({", ".join(PREPROCESSINGS)}); fast adaptation keeps '
+                              "the current model's own")
         threads = param('threads', 1, 'torch threads used for training')
         depth = param('history_depth', 100, "examples queued (and, transient local, taken "
                       "from the collector's history on start; those stored already skipped)")
@@ -65,7 +69,12 @@ class TrainerNode(Node):
             arch = 'cnn'
         self.store = DatasetStore(os.path.expanduser(data_dir))
         self.versions = ModelVersions(os.path.expanduser(models_dir))
-        self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest)
+        if preprocessing not in PREPROCESSINGS:
+            self.get_logger().error(f'unknown preprocessing {preprocessing!r} (known: '
+                                    f'{", ".join(PREPROCESSINGS)}); using {PREPROCESSING}')
+            preprocessing = PREPROCESSING
+        self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest,
+                                    preprocessing=preprocessing)
         self.intake = ExampleIntake(self.store)
         self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)
         self.create_subscription(GraspExample, '/grasp/example', self._on_example,

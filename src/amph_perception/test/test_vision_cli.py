@@ -10,6 +10,7 @@ from amph_perception import classify_cli, train_cli
 from amph_perception.vision import synthetic
 from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import load_model_file
+from amph_perception.vision.preprocess import EXPOSURE_PREPROCESSING, PREPROCESSING
 
 torch.set_num_threads(1)
 
@@ -32,6 +33,7 @@ def test_train_then_classify_json(dataset, tmp_path, capsys):
     assert sum(map(sum, res['confusion'])) == 6
     assert res['objects'] == ['009_gelatin_box', '013_apple', '062_dice']
     assert load_model_file(out)[1].architecture == 'cnn'
+    assert load_model_file(out)[1].preprocessing == PREPROCESSING
     images = sorted(str(p) for p in (dataset / 'pinch').glob('*.png'))[:2]
     rc = classify_cli.main(['--model', str(out), *images, '--json'])
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
@@ -40,6 +42,24 @@ def test_train_then_classify_json(dataset, tmp_path, capsys):
         assert abs(sum(r['posteriors'].values()) - 1) < 1e-4
         assert r['grasp'] == max(r['posteriors'], key=r['posteriors'].get)
     assert sum(r['grasp'] == 'pinch' for r in rows) >= 1
+
+
+def test_train_with_the_previous_preprocessing(dataset, tmp_path, capsys):
+    out = tmp_path / 'model.safetensors'
+    rc = train_cli.main(['--data', str(dataset), '--out', str(out), '--epochs', '3',
+                         '--threads', '1', '--preprocessing', EXPOSURE_PREPROCESSING, '--json'])
+    assert rc == 0
+    capsys.readouterr()
+    model, info = load_model_file(out)
+    assert info.preprocessing == EXPOSURE_PREPROCESSING
+    assert next(model.parameters()).shape[1] == 3       # the 80x60 view only: 3 channels
+    image = sorted(str(p) for p in (dataset / 'pinch').glob('*.png'))[0]
+    assert classify_cli.main(['--model', str(out), image, '--json']) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)['image'] == image
+    assert 'centre' in captured.err and len(captured.err.strip().splitlines()) == 1
+    with pytest.raises(SystemExit):
+        train_cli.main(['--data', str(dataset), '--out', str(out), '--preprocessing', 'x'])
 
 
 def test_paper_protocol_text_output(dataset, tmp_path, capsys):

@@ -20,6 +20,7 @@ from amph_perception.classifier_node import ClassifierNode, MODEL_QOS
 from amph_perception.dataset_recorder_node import DatasetRecorderNode
 from amph_perception.example_collector_node import ExampleCollectorNode
 from amph_perception.trainer_node import TrainerNode
+from amph_perception.vision.preprocess import EXPOSURE_PREPROCESSING, PREPROCESSING
 from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic
 from amph_perception.vision.dataset import list_examples
 from amph_perception.vision.model_io import model_to_bytes, ModelInfo
@@ -262,7 +263,19 @@ def test_recorder_and_trainer_store_retrain_and_publish(ros, tmp_path):
         rclpy.parameter.Parameter('dataset_dir', value=str(tmp_path / 'trainer')),
         rclpy.parameter.Parameter('models_dir', value=str(tmp_path / 'models'))]))
     assert trainer2.engine.current[1].version == 'v0002-adapt'
-    for n in (rec, trainer, trainer2):
+    assert trainer2.engine.preprocessing == PREPROCESSING
+    # The previous preprocessing stays reachable; an unknown one falls back with an error.
+    trainer3 = add(ros, TrainerNode(context=ctx, parameter_overrides=[
+        rclpy.parameter.Parameter('dataset_dir', value=str(tmp_path / 'trainer')),
+        rclpy.parameter.Parameter('models_dir', value=str(tmp_path / 'models3')),
+        rclpy.parameter.Parameter('preprocessing', value=EXPOSURE_PREPROCESSING)]))
+    assert trainer3.engine.preprocessing == EXPOSURE_PREPROCESSING
+    trainer4 = add(ros, TrainerNode(context=ctx, parameter_overrides=[
+        rclpy.parameter.Parameter('dataset_dir', value=str(tmp_path / 'trainer')),
+        rclpy.parameter.Parameter('models_dir', value=str(tmp_path / 'models4')),
+        rclpy.parameter.Parameter('preprocessing', value='sharpest')]))
+    assert trainer4.engine.preprocessing == PREPROCESSING
+    for n in (rec, trainer, trainer2, trainer3, trainer4):
         executor.remove_node(n)
         n.destroy_node()
 
