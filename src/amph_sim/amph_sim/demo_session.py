@@ -595,11 +595,11 @@ def main(argv=None):
     parser.add_argument('--per-object', type=int, default=120, help='rendered images per '
                         'object for the first model')
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--corrections', type=int, default=5, help='new poses on which the '
+    parser.add_argument('--corrections', type=int, default=10, help='new poses on which the '
                         'wearer meets the corrected object before the model adapts (a '
                         'correction is spoken on each where the grasp is not the wanted one; '
-                        '3 leave the adapted banana pinch at p 0.56-0.73, near the '
-                        "controller's 0.6)")
+                        'with the six-object model calling the banana tripod at p 0.91, 5 '
+                        'left it tripod at p 0.51-0.60 and 10 made it pinch at p 0.68-0.74)')
     parser.add_argument('--emg-data', default='', help='Myo recordings (default '
                         '$AMPH_DATA/libemg/myo_dataset)')
     parser.add_argument('--objects', default=','.join(OBJECTS),
