@@ -396,18 +396,8 @@ class SpeechRecognizer:
 
     def alignment_score(self, audio, text):
         """Return the forced-alignment score of `text` on `audio` (all senones), else None."""
-        d = self.rival_aligner
-        if self.last_cmn:
-            d.set_cmn(self.last_cmn)
-        try:
-            d.set_align_text(text)
-        except RuntimeError:
-            return None
-        d.start_utt()
-        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
-        d.end_utt()
-        hyp = d.hyp()
-        return hyp.score if hyp is not None and hyp.hypstr.split() == text.split() else None
+        hyp = self._force_align(self.rival_aligner, audio, text)
+        return None if hyp is None else hyp.score
 
     def _outscores(self, audio, heard, word, value):
         """Return whether `heard` aligns better than with each rival word for `word`."""
@@ -518,18 +508,21 @@ class SpeechRecognizer:
         compared: each frame's scores are normalised by its best active senone, so they
         differ between texts.
         """
-        d = self.aligner
+        return self._force_align(self.aligner, audio, text) is not None
+
+    def _force_align(self, d, audio, text):
+        """Force-align `text` to `audio` with aligner `d`; the hypothesis, or None if no fit."""
         if self.last_cmn:
             d.set_cmn(self.last_cmn)  # start from the cepstral mean the search ended with
         try:
             d.set_align_text(text)
         except RuntimeError:
-            return False
+            return None
         d.start_utt()
         d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
         hyp = d.hyp()
-        return hyp is not None and hyp.hypstr.split() == text.split()
+        return hyp if hyp is not None and hyp.hypstr.split() == text.split() else None
 
     def transcribe(self, audio):
         """Decode a whole recording: every speech segment, accepted commands in order."""

@@ -1,7 +1,6 @@
 """The speech node publishes no command whose deciding word is unsure, and logs why."""
 
 import threading
-import time
 
 import rclpy
 from rclpy.context import Context
@@ -12,18 +11,10 @@ from rclpy.qos import QoSProfile
 import soundfile
 from std_msgs.msg import String
 
+from amph_common.testing import wait_until
 from amph_language.speech import RATE, read_htk_lattice
 from amph_language.speech_node import SpeechNode
 from amph_language.synth import synthesise
-
-
-def wait_for(condition, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 class Log:
@@ -85,15 +76,15 @@ def test_an_unsure_command_gives_no_speech_text_and_a_logged_reason(tmp_path):
         probe.create_subscription(String, '/speech/text', lambda m: got.append(m.data),
                                   QoSProfile(depth=10))
         # the probe's subscription is matched before anything is decoded or published
-        assert wait_for(lambda: node.count_subscribers('/speech/text') >= 1)
+        assert wait_until(lambda: node.count_subscribers('/speech/text') >= 1, 30.0)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe)
         executor.add_node(node)  # its timer decodes both files, in order
         thread = threading.Thread(target=executor.spin, daemon=True)
         thread.start()
-        assert wait_for(lambda: node.done)
+        assert wait_until(lambda: node.done, 30.0)
         # the second file's command arrives; the first (published before it) never did
-        assert wait_for(lambda: len(got) >= 1), log.lines
+        assert wait_until(lambda: len(got) >= 1, 30.0), log.lines
         assert len(got) == 1 and got[0].startswith('close'), got
         unsure_lines = [t for level, t in log.lines if 'low confidence' in t]
         assert len(unsure_lines) == 1 and "'open'" in unsure_lines[0], log.lines
