@@ -67,6 +67,27 @@ def test_crash_mid_write_leaves_no_half_file(tmp_path, monkeypatch):
     assert [e.id for e in list_examples(tmp_path)] == [first.id]
 
 
+def test_interrupted_after_the_png_is_in_place_keeps_the_sidecar(tmp_path, monkeypatch):
+    # SIGINT while the folder is fsynced after the PNG was linked: the example is complete,
+    # and its sidecar must stay (without it a restarted recorder stored it a second time).
+    store = DatasetStore(tmp_path)
+    real_fsync = os.fsync
+    calls = {'n': 0}
+
+    def interrupted_fsync(fd):
+        calls['n'] += 1
+        if calls['n'] == 4:  # sidecar, its folder, the PNG: now the PNG's folder
+            raise KeyboardInterrupt
+        return real_fsync(fd)
+    monkeypatch.setattr(ds.os, 'fsync', interrupted_fsync)
+    with pytest.raises(KeyboardInterrupt):
+        store.add(_img(3), 'pinch', {'example_stamp_ns': 5, 'image_stamp_ns': 4})
+    monkeypatch.setattr(ds.os, 'fsync', real_fsync)
+    (example,) = list_examples(tmp_path)
+    assert ds.example_key(example.meta) == (5, 4)
+    assert store.stored_keys() == {(5, 4)}
+
+
 def test_left_over_temporaries_are_ignored_and_cleaned(tmp_path):
     store = DatasetStore(tmp_path)
     good = store.add(_img(), 'spherical')

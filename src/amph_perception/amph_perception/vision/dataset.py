@@ -104,7 +104,10 @@ class DatasetStore:
             try:
                 _write_new(png_path, png)
             except BaseException:
-                _unlink_quiet(json_path)
+                # Interrupted (e.g. SIGINT) after the PNG was linked in place, the example is
+                # complete: keep its sidecar, or a restart would store it again without one.
+                if not os.path.exists(png_path):
+                    _unlink_quiet(json_path)
                 raise
         return Example(example_id, grasp, png_path, meta)
 
