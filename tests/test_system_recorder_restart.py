@@ -28,7 +28,7 @@ from sensor_msgs.msg import Image
 from amph_control.bringup import Supervisor
 from amph_control.system_plan import plan
 from amph_perception.vision.dataset import example_key, list_examples
-from amph_perception.vision.ros_convert import rgb_to_msg, stamp_ns
+from amph_perception.vision.ros_convert import example_qos, rgb_to_msg, stamp_ns
 
 GRASPS = ('cylindrical', 'spherical', 'hook', 'lateral', 'pinch', 'tripod')
 
@@ -65,7 +65,7 @@ def system(tmp_path):
     probe.create_subscription(GraspExample, '/grasp/example',
                               lambda m: got.append((stamp_ns(m.header.stamp),
                                                     stamp_ns(m.image.header.stamp))),
-                              QoSProfile(depth=100))
+                              example_qos(100))   # as the recorder: late matches get it
     image_pub = probe.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data)
     label_pub = probe.create_publisher(GraspLabel, '/grasp/label', QoSProfile(depth=10))
     executor = SingleThreadedExecutor(context=ctx)
@@ -103,7 +103,8 @@ def label_frames(s, start, count):
             s['image_pub'].publish(frame)
             time.sleep(0.03)
         s['label_pub'].publish(label)
-        assert wait_until(lambda: len(s['got']) > sent, 10.0), f'no example for label {i}'
+        assert wait_until(lambda: len(s['got']) > sent, 10.0), (
+            f'no example for label {i}: ' + s['log'].text()[-1500:])
         assert s['got'][-1][1] == stamp_ns(frame.header.stamp)
 
 
