@@ -16,4 +16,5 @@ run python bench/bench_sim.py --trials 20
 [ -f out/render/test/.complete ] || { ros2 run amph_sim render_dataset --out out/render/test --per-object 40 --seed 2 && touch out/render/test/.complete; }
 run python bench/bench_vision.py --data out/render/train --test out/render/test
 run python bench/bench_system.py
+run python bench/bench_live.py --seeds 0-9 --settings wall:1.0,sim:1.0,sim:0.6
 exit $status
