@@ -17,6 +17,7 @@ Prints a table and writes out/bench/live.json.
 """
 
 import argparse
+import math
 import os
 import sys
 import threading
@@ -33,10 +34,17 @@ DEFAULT_SETTINGS = 'wall:1.0,sim:1.0,wall:0.6,sim:0.6'
 
 def parse_seeds(text):
     """Return the seeds of '0-5' or '1,3,7'."""
-    if '-' in text:
-        first, last = (int(v) for v in text.split('-', 1))
-        return list(range(first, last + 1))
-    return [int(v) for v in text.split(',') if v.strip()]
+    try:
+        if '-' in text:
+            first, last = (int(v) for v in text.split('-', 1))
+            seeds = list(range(first, last + 1))
+        else:
+            seeds = [int(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds:
+        raise SystemExit(f"bench_live: bad --seeds {text!r}; expected '0-5' or '1,3,7'")
+    return seeds
 
 
 def parse_settings(text):
@@ -44,10 +52,14 @@ def parse_settings(text):
     out = []
     for item in text.split(','):
         clock, _, speed = item.strip().partition(':')
-        if clock not in ('sim', 'wall') or not speed or float(speed) <= 0:
+        try:
+            value = float(speed)
+        except ValueError:
+            value = math.nan
+        if clock not in ('sim', 'wall') or not value > 0 or math.isinf(value):
             raise SystemExit(f'bench_live: bad setting {item!r}; expected sim:SPEED or '
                              'wall:SPEED with SPEED > 0')
-        out.append((clock, float(speed)))
+        out.append((clock, value))
     return out
 
 

@@ -80,7 +80,11 @@ def hand_urdf_path(implicit_cylinders=False):
     if implicit_cylinders:
         path = os.path.join(objects.cache_dir(), 'amph_hand_implicit_cylinders.urdf')
         text = hand_model.generate_urdf(cylinder_pad=hand_model.URDF_MARGIN)
-        if not os.path.exists(path) or open(path, encoding='utf-8').read() != text:
+        current = None
+        if os.path.exists(path):
+            with open(path, encoding='utf-8') as stream:
+                current = stream.read()
+        if current != text:
             objects._atomic_write(path, text)
         return path
     here = os.path.dirname(os.path.realpath(__file__))
