@@ -18,12 +18,11 @@ it forces onto other speech into a few frames). A partial path after the keyword
 again with stronger dither, with more Gaussians per frame, then with pocketsphinx's default
 language weight and insertion penalty (RETRY); this was chosen on espeak-ng voices
 disjoint from the benchmark's held-out ones (bench/bench_language.py --set tuning).
-Optionally (max_rival, off by default), a command whose deciding word (grasp type,
-open/close, stop, power down: DECIDING) has a rival in the decode's word lattice (another
-command word at the same time, of posterior >= max_rival) is not acted on: it is decoded
-again like a partial path, and turned away ("low confidence") if the rival stays. Streams
-are cut into utterances by Endpointer, whose speech gate adapts to the background noise
-level. No network, no downloads.
+A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
+rival in the decode's word lattice (another command word at the same time, of posterior
+>= MAX_RIVAL) is not acted on: it is decoded again like a partial path, and turned away
+("low confidence") if the rival stays. Streams are cut into utterances by Endpointer, whose
+speech gate adapts to the background noise level. No network, no downloads.
 """
 
 from dataclasses import dataclass
@@ -66,10 +65,8 @@ DECIDING = {
     'tripod': 'tripod', 'three': 'tripod', 'two': 'pinch',
 }
 
-#: The rival threshold measured for the deciding-word check (SpeechRecognizer max_rival;
-#: chosen on the tuning voices, bench_language.py). The check is off by default: through the
-#: running speech node it turned away 5 of 6 clean "spherical" commands (cylindrical as the
-#: rival) for one wrong action fewer of 370 on the held-out voices.
+#: A command whose deciding word has a lattice rival of this posterior or more is not acted
+#: on (SpeechRecognizer max_rival; chosen on the tuning voices, bench_language.py).
 MAX_RIVAL = 0.15
 
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
@@ -224,7 +221,7 @@ class SpeechRecognizer:
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
                  garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
-                 heads=None, max_rival=None, rival_retry=True, rival_align=False,
+                 heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
                  **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
@@ -256,10 +253,9 @@ class SpeechRecognizer:
         max_rival: a command whose deciding word (DECIDING: grasp type, open/close, stop,
         power down) has a rival in the lattice (a word deciding something else at the same
         time, see rivals) of posterior >= max_rival is not acted on (reason "low
-        confidence"); None (default) = no such check (SpeechResult.rival is filled either
-        way). MAX_RIVAL (0.15) was chosen on the tuning voices: 3 of 4 wrong commands
-        removed, 5 right ones lost (bench_language.py --set tuning); see MAX_RIVAL for why
-        it is not the default.
+        confidence"); None = no such check (SpeechResult.rival is filled either way).
+        MAX_RIVAL (0.15) was chosen on the tuning voices: 3 of 4 wrong commands removed,
+        5 right ones lost (bench_language.py --set tuning).
         rival_retry: such a command is decoded again with `retry` like a partial path
         (False: rejected at once).
         rival_align: before turning such a command away, force-align its words and the

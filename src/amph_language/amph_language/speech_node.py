@@ -38,11 +38,11 @@ class SpeechNode(Node):
             description='word that must precede a command; empty = none needed'))
         self.declare_parameter('block_s', 0.1, d(
             description='microphone block length in seconds'))
-        self.declare_parameter('max_rival', 0.0, d(
+        self.declare_parameter('max_rival', MAX_RIVAL, d(
             description='a command whose deciding word (grasp type, open/close, stop, power '
                         'down) has a rival command word in the lattice of at least this '
-                        'posterior is not published (logged as "low confidence"); <= 0 '
-                        f'(default) = no such check; {MAX_RIVAL} was measured'))
+                        'posterior is not published (logged as "low confidence"); <= 0 = '
+                        'no such check'))
         self.source = self.get_parameter('source').value
         if self.source not in ('microphone', 'files', 'topic'):
             raise ValueError(f'parameter source must be microphone, files or topic, '
