@@ -38,6 +38,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'enroll = amph_language.enroll_cli:main',
             'nlu = amph_language.nlu_cli:main',
             'nlu_node = amph_language.nlu_node:main',
             'speech_node = amph_language.speech_node:main',

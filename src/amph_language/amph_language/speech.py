@@ -88,6 +88,27 @@ def model_paths():
                                                               'cmudict-en-us.dict')
 
 
+def model_streams(hmm=None):
+    """Return the feature stream lengths of the acoustic model (feat.params -svspec)."""
+    hmm = hmm or model_paths()[0]
+    spec = None
+    with open(os.path.join(hmm, 'feat.params')) as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) == 2 and parts[0] == '-svspec':
+                spec = parts[1]
+    if spec is None:
+        return [39]
+    out = []
+    for stream in spec.split('/'):
+        n = 0
+        for part in stream.split(','):
+            a, _, b = part.partition('-')
+            n += int(b or a) - int(a) + 1
+        out.append(n)
+    return out
+
+
 def to_mono_16k(samples, rate):
     """Return int16 mono 16 kHz audio from an array (frames[, channels]) at `rate` Hz.
 
@@ -222,7 +243,7 @@ class SpeechRecognizer:
                  garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
                  heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
-                 **options):
+                 mllr=None, mllr_check=True, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -263,6 +284,12 @@ class SpeechRecognizer:
         of the same part of speech), scoring every senone of every frame so that the two
         scores compare; the command is acted on when its own words score higher. Measured
         on the tuning voices and not adopted: it let all 4 wrong commands through.
+        mllr: path of the wearer's speaker transform (sphinx MLLR text format, written by
+        `ros2 run amph_language enroll`, see enrollment.py); every decoder loads it. A
+        missing or malformed file raises enrollment.TransformError (one-line reason) before
+        any decoder is built. None or '' = the model as shipped.
+        mllr_check: the alignment check's decoders (check_alignment, rival_align) load the
+        transform too (False: they score with the shipped model).
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -278,6 +305,11 @@ class SpeechRecognizer:
                         and w != self.keyword]
         self._armed_until = None
         hmm, full_dict = model_paths()
+        self.mllr = None
+        if mllr:
+            from amph_language.enrollment import read_transform
+            read_transform(mllr, model_streams(hmm))   # TransformError: one-line reason
+            self.mllr = os.path.abspath(mllr)
         words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
                               garbage=self.garbage, bare=bare, heads=heads)
@@ -296,10 +328,13 @@ class SpeechRecognizer:
         self.max_rival = None if max_rival is None else float(max_rival)
         self.rival_retry = bool(rival_retry)
         self._lattice_dir = tempfile.TemporaryDirectory(prefix='amph_lattice_')
-        self.aligner = (self._make_decoder(hmm, words, full_dict, search=False)
+        self.mllr_check = bool(mllr_check)
+        self.aligner = (self._make_decoder(hmm, words, full_dict, search=False,
+                                           adapted=self.mllr_check)
                         if check_alignment else None)
         self.rival_aligner = (self._make_decoder(hmm, words, full_dict, search=False,
-                                                 compallsen=True) if rival_align else None)
+                                                 adapted=self.mllr_check, compallsen=True)
+                              if rival_align else None)
         self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
                                           **options)
         self.retry = []
@@ -311,12 +346,14 @@ class SpeechRecognizer:
                                              **extra}) if extra else self.decoder)
             self.retry.append((dither, decoder))
 
-    def _make_decoder(self, hmm, words, full_dict, search=True, **options):
+    def _make_decoder(self, hmm, words, full_dict, search=True, adapted=True, **options):
         from pocketsphinx import Config, Decoder
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
             f.write(make_dictionary(words, full_dict, self.extra_prons))
             dict_file = f.name
         try:
+            if self.mllr and adapted:
+                options = {**options, 'mllr': self.mllr}
             decoder = Decoder(Config(hmm=hmm, dict=dict_file, lm=None, loglevel='FATAL',
                                      **options))
         finally:

@@ -43,13 +43,28 @@ class SpeechNode(Node):
                         'down) has a rival command word in the lattice of at least this '
                         'posterior is not published (logged as "low confidence"); <= 0 = '
                         'no such check'))
+        self.declare_parameter('mllr', '', d(
+            description='the wearer\'s speaker transform (sphinx MLLR file written by '
+                        '`ros2 run amph_language enroll`); empty = none. A missing or '
+                        'malformed file is a one-line error and decoding runs unadapted'))
         self.source = self.get_parameter('source').value
         if self.source not in ('microphone', 'files', 'topic'):
             raise ValueError(f'parameter source must be microphone, files or topic, '
                              f'not {self.source!r}')
         max_rival = float(self.get_parameter('max_rival').value)
-        self.recognizer = SpeechRecognizer(keyword=self.get_parameter('keyword').value,
-                                           max_rival=max_rival if max_rival > 0 else None)
+        options = dict(keyword=self.get_parameter('keyword').value,
+                       max_rival=max_rival if max_rival > 0 else None)
+        mllr = str(self.get_parameter('mllr').value or '')
+        self.mllr = ''
+        if mllr:
+            from amph_language.enrollment import TransformError
+            try:
+                self.recognizer = SpeechRecognizer(mllr=mllr, **options)
+                self.mllr = self.recognizer.mllr
+            except TransformError as exc:
+                self.get_logger().error(f'{exc}; decoding without a speaker transform')
+        if not self.mllr:
+            self.recognizer = SpeechRecognizer(**options)
         qos = QoSProfile(depth=10)
         self.text_pub = self.create_publisher(String, '/speech/text', qos)
         self._audio = queue.Queue()
@@ -69,7 +84,9 @@ class SpeechNode(Node):
         else:
             self._open_microphone()
             self._timer = self.create_timer(0.05, self._drain)
-        self.get_logger().info(f'listening ({self.source}); say '
+        self.get_logger().info(f'listening ({self.source}'
+                               + (f', speaker transform {self.mllr}' if self.mllr else '')
+                               + '); say '
                                f'"{self.recognizer.keyword or ""} <command>"'.replace('  ', ' '))
 
     def _open_microphone(self):

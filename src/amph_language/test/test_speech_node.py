@@ -106,3 +106,23 @@ def test_max_rival_zero_turns_the_check_off():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_mllr_parameter_loads_a_transform_and_a_bad_file_decodes_unadapted(tmp_path):
+    from amph_language.enrollment import Transform
+    good = tmp_path / 'wearer.mllr'
+    Transform.identity().write(str(good))
+    (tmp_path / 'bad.mllr').write_text('1 3 13 0.5')
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        for path, loaded in ((str(good), True), (str(tmp_path / 'bad.mllr'), False),
+                             (str(tmp_path / 'missing.mllr'), False), ('', False)):
+            node = SpeechNode(context=context, parameter_overrides=[
+                Parameter('source', value='topic'), Parameter('mllr', value=path)])
+            assert (node.recognizer.mllr == str(good)) is loaded, path
+            assert node.mllr == (str(good) if loaded else '')
+            assert node.recognizer.decoder is not None   # decodes either way
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
