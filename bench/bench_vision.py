@@ -15,13 +15,17 @@ banana examples 20 at a time (fast adaptation) up to 120, evaluating all seven o
 held-out views after each step: probability of the desired grasp and the correct-grasp rate.
 Also inference time per frame on one thread, full retrain time on all images, fast
 adaptation time, peak memory of each. Writes out/bench/vision.json and
-docs/img/vision_adaptation.png.
+docs/img/vision_adaptation.png; every wrong held-out image is listed per object and step
+('wrong_images': its index in the held-out set, the grasp it was taken for, p) and the default
+model's wrong ones at the end and after the full retrain are drawn in docs/img/vision_errors.png
+(--errors).
 
 --validate K runs the same experiment on the training pool alone, for choosing a model or
 recipe without looking at the held-out views: each object's images are split into K folds
 (fixed split), each fold in turn is the validation set of a run on the others; it prints the
 wrong validation images per object summed over the folds (before the new object, at the end,
-the worst step, after a full retrain) and writes out/bench/vision_validate.json. No speed.
+the worst step, after a full retrain) and writes out/bench/vision_validate.json, with every
+wrong validation image (index into the pool in load order, fold, step). No speed.
 """
 
 import argparse
@@ -38,18 +42,27 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from benchlib import machine, save_figure, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
+#: Sidecars of the held-out images (filled by get_data), for the montage of wrong ones.
+TEST_METAS = []
 # The paper's figures (Esponda & Howard 2018): p(desired grasp) before / after 20 / after 120.
 PAPER = {'011_banana': {0: 0.0, 20: 0.16, 120: 0.78}, '031_spoon': {0: 0.0, 120: 0.45},
          '062_dice': {0: 0.10, 120: 0.29}}
 
 
-def load_set(folder):
-    """Return (images, object names) of a dataset folder whose sidecars name the object."""
+def load_set(folder, metas=None):
+    """Return (images, object names) of a dataset folder whose sidecars name the object.
+
+    `metas`, a list, receives the sidecar (with its 'png' path) of each image loaded.
+    """
     from amph_perception.vision.dataset import list_examples, load_examples
-    images, _labels, objects, skipped = load_examples(list_examples(folder))
+    examples = list_examples(folder)
+    images, _labels, objects, skipped = load_examples(examples)
     if any(not o for o in objects):
         raise SystemExit(f'bench_vision: {folder}: some examples have no "object" in their '
                          f'JSON sidecar')
+    if metas is not None:
+        bad = {i for i, _ in skipped}
+        metas.extend(dict(e.meta, png=e.png) for e in examples if e.id not in bad)
     return images, objects, len(skipped)
 
 
@@ -68,7 +81,7 @@ def get_data(args):
                                          'train': os.path.abspath(args.data),
                                          'unreadable': bad}
     if args.test:
-        t_images, t_objects, t_bad = load_set(args.test)
+        t_images, t_objects, t_bad = load_set(args.test, TEST_METAS)
         return images, objects, t_images, t_objects, {
             'kind': 'rendered', 'train': os.path.abspath(args.data),
             'test': os.path.abspath(args.test), 'unreadable': bad + t_bad}
@@ -92,9 +105,14 @@ def per_object(model, x, y, objects):
     out = {}
     for obj in sorted(set(objects)):
         m = objects == obj
+        bad = np.flatnonzero(m & (post.argmax(1) != y))
         out[obj] = {'p_desired': float(post[m, y[m]].mean()),
                     'correct': float((post[m].argmax(1) == y[m]).mean()), 'n': int(m.sum()),
-                    'wrong': int((post[m].argmax(1) != y[m]).sum())}
+                    'wrong': int(len(bad)),
+                    # Which images (indices into the evaluated set), taken for what, at what p.
+                    'wrong_images': [{'index': int(i), 'taken_for': int(post[i].argmax()),
+                                      'p_taken': float(post[i].max()),
+                                      'p_desired': float(post[i, y[i]])} for i in bad]}
     out['_all'] = {'correct': float((post.argmax(1) == y).mean()), 'n': int(len(y))}
     return out
 
@@ -210,6 +228,7 @@ def validate(args, specs, objects, inputs, y_all):
     for spec, arch, _prep in specs:
         x_all = inputs[spec]
         totals = {key: {} for key in ('before', 'end', 'worst', 'full')}
+        wrong_images = []
         for k in range(args.validate):
             train = np.flatnonzero(fold_of != k)
             train = train[np.random.default_rng(args.seed + k).permutation(len(train))]
@@ -218,13 +237,21 @@ def validate(args, specs, objects, inputs, y_all):
             curve = experiment(arch, x_all[train], y_all[train], objs[train], x_all[val],
                                y_all[val], objs[val], args.step, args.seed)
             steps = [s['objects'] for s in curve['steps']]
+            # Every wrong validation image, as an index into the pool (load order).
+            evals = [(f'+{s["new_examples"]}', s['objects']) for s in curve['steps']]
+            evals.append(('full', curve['full_retrain_at_end']['objects']))
+            for when, ev in evals:
+                for obj in sorted(set(objs)):
+                    wrong_images.extend(dict(w, index=int(val[w['index']]), fold=k, when=when,
+                                             object=obj) for w in ev[obj]['wrong_images'])
             for obj in sorted(set(objs)):
                 wrong = {'before': steps[0][obj]['wrong'], 'end': steps[-1][obj]['wrong'],
                          'worst': max(s[obj]['wrong'] for s in steps),
                          'full': curve['full_retrain_at_end']['objects'][obj]['wrong']}
                 for key, n in wrong.items():
                     totals[key][obj] = totals[key].get(obj, 0) + n
-        out[spec] = dict(totals, n_per_object={o: int((objs == o).sum()) for o in set(objs)})
+        out[spec] = dict(totals, n_per_object={o: int((objs == o).sum()) for o in set(objs)},
+                         wrong_images=wrong_images)
         print(f'\n{spec}: wrong validation images per object, summed over '
               f'{args.validate} folds (before / end / worst step / full retrain)')
         for obj in sorted(set(objs)):
@@ -361,6 +388,43 @@ def plot(result, path):
     save_figure(fig, path, dpi=110)
 
 
+def plot_errors(curve, images, metas, path, cols=6):
+    """Draw every held-out image the model gets wrong at the end and after a full retrain.
+
+    Each tile is the camera frame with its object, index and distance (sidecar), what it was
+    taken for and at what probability; an image wrong at both is drawn once, marked both.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from amph_common import GRASPS
+    end = curve['steps'][-1]
+    wrong = {}
+    for when, ev in ((f'+{end["new_examples"]}', end['objects']),
+                     ('full', curve['full_retrain_at_end']['objects'])):
+        for obj, v in ev.items():
+            for w in v.get('wrong_images', []):
+                wrong.setdefault(w['index'], []).append((when, w))
+    if not wrong:
+        return 0
+    rows = -(-len(wrong) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.3 * cols, 2.15 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis('off')
+    for ax, (i, entries) in zip(axes.ravel(), sorted(wrong.items(),
+                                                     key=lambda kv: metas[kv[0]]['png'])):
+        meta = metas[i]
+        ax.imshow(images[i])
+        dist = meta.get('distance_m')
+        said = '; '.join(f'{when}: {GRASPS[w["taken_for"]]} {w["p_taken"]:.2f}'
+                         for when, w in entries)
+        ax.set_title(f'{meta.get("object", "?")[4:]} #{meta.get("index", "?")}'
+                     + (f' {100 * dist:.0f} cm' if dist else '') + f'\n{said}', fontsize=6.5)
+    fig.suptitle('held-out images taken for the wrong grasp (default model)', fontsize=9)
+    save_figure(fig, path, dpi=100)
+    return len(wrong)
+
+
 def main(argv=None):
     """Run the benchmark."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -379,6 +443,8 @@ def main(argv=None):
     parser.add_argument('--out', default=os.path.join(TOP, 'out', 'bench', 'vision.json'))
     parser.add_argument('--plot', default=os.path.join(TOP, 'docs', 'img',
                                                        'vision_adaptation.png'))
+    parser.add_argument('--errors', default=os.path.join(TOP, 'docs', 'img', 'vision_errors.png'),
+                        help='montage of the wrong held-out images of the default model')
     args = parser.parse_args(argv)
     from amph_common import GRASPS
 
@@ -485,6 +551,9 @@ def main(argv=None):
     write_json(result, args.out)
     plot(result, args.plot)
     print(f'wrote {args.plot}')
+    if 'cnn' in result['models'] and TEST_METAS and not args.speed_only:
+        n = plot_errors(result['models']['cnn'], t_images, TEST_METAS, args.errors)
+        print(f'wrote {args.errors} ({n} wrong held-out images)')
     return 0
 
 
