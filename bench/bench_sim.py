@@ -151,7 +151,8 @@ def solver_rows(world):
     """Count the constraint rows Bullet's multibody solver gets this step, by kind.
 
     Bullet's rules (btMultiBodyConstraintSolver, pybullet 3.2): the hand's base constraint
-    (JOINT_FIXED) is 6 rows; pybullet gives every revolute joint a velocity motor, one row
+    (JOINT_FIXED) is 6 rows (on the mount, World(base='mount'): its 3 slides' position
+    motors); pybullet gives every revolute joint a velocity motor, one row
     (World's hinge friction; with a zero force, as hinge_friction=False leaves it, the free
     hand closing steps in 67 instead of 115 us, thread CPU at load 2.7, so those rows are
     counted as none); a joint limit
@@ -176,7 +177,9 @@ def solver_rows(world):
             cache[body, link] = (d[1], d[7], d[6])     # lateral, spinning, rolling
         return cache[body, link]
     points = pb.getContactPoints(physicsClientId=c)
-    rows = dict(base=6, motors=len(world._indices) if world.hinge_friction else 0,
+    # The floating base's constraint is 6 rows; the mount's slides a motor row each.
+    base = 6 if world.base_constraint is not None else len(world._slides)
+    rows = dict(base=base, motors=len(world._indices) if world.hinge_friction else 0,
                 limits=limits, contact_points=len(points), normal=0, friction=0,
                 spinning=0, rolling=0)
     for p in points:
@@ -308,6 +311,14 @@ def _settings():
     fast = dict(solver_iterations=10, hinge_friction=False, hand_params=HandParams(pid_divider=2))
     return {
         'default': {},
+        # The hand on a fixed mount with three slides instead of a floating base.
+        'mount_base': dict(base='mount'),
+        # The little finger's phalanges with twice a solid cylinder's inertia: its cord
+        # stable at 240 Hz (hand_model.INERTIA_SCALE).
+        'little_inertia_2x': dict(inertia_scale={'little': 2.0}),
+        # The floor an infinite plane and the hand's links in pybullet's default collision
+        # group (pairs among themselves in the broadphase), as before World.lean_broadphase.
+        'plane_floor_self_pairs': dict(lean_broadphase=False),
         'mug_vhacd': dict(vhacd_mug=True),
         'previous_default': dict(vhacd_mug=True, solver_residual=1e-3),
         'all_50_iterations': dict(solver_residual=1e-7),
@@ -340,7 +351,8 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'residual_1e-2', 'residual_1e-1', 'iterations_30', 'iterations_20', 'iterations_10',
             'no_hinge_friction', 'no_rolling_friction', 'rolling_1e-4', 'contact_threshold_2mm',
             'no_rolling_2mm', 'pids_120hz', 'fast', 'fastest', 'implicit_cylinders',
-            'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction')
+            'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction',
+            'mount_base', 'little_inertia_2x', 'plane_floor_self_pairs')
 
 
 def rtf_section():

@@ -47,6 +47,24 @@ SOLVER_RESIDUAL = 0.1
 #: with a 1 mm margin round it, what False keeps): the same fingers, cheaper contacts, but
 #: no faster once rolling friction is off (see World).
 IMPLICIT_CYLINDERS = False
+#: How the hand's base is held and moved: 'floating', a free base held by a fixed
+#: constraint that move_hand moves, or 'mount', a fixed mount with three slides (world x,
+#: y, z; hand_model.mount_urdf) driven by position motors. The hand only ever translates.
+#: The mount spares the 6 floating degrees of freedom and the constraint's 6 rows but adds
+#: 3 links and 3 motor rows; measured no faster holding the mug (the mug routine at trial
+#: seeds 0-13: solver iterations 16.1 vs 16.6 a step, pb.stepSimulation 366 vs 365 us, thread
+#: CPU, load 6.5), and neither was a fixed base (16.2 iterations; at a fixed 20 iterations
+#: 268-270 vs 257 us a step), so the base stays floating.
+HAND_BASE = 'floating'
+#: The hand's links' collision filter group (a bit of pybullet's own: 1 dynamic, 2 static).
+HAND_COLLISION_GROUP = 4
+#: The most force (N) the base's constraint or each slide's motor applies.
+BASE_FORCE = 2000.0
+#: The slides' position gain: each step a slide's motor sets its speed to BASE_GAIN x the
+#: distance to its target / timestep, as the floating base's constraint pulls it (Bullet's
+#: error reduction, 0.2): the hand follows move_hand's targets with the same lag (about
+#: 20 ms) either way.
+BASE_GAIN = 0.2
 
 
 def _matrix_to_quaternion(cols):
@@ -71,32 +89,54 @@ def _matrix_to_quaternion(cols):
 HAND_ORIENTATION = _matrix_to_quaternion(HAND_AXES)
 
 
-def hand_urdf_path(implicit_cylinders=False):
+def _write_if_changed(path, text):
+    current = None
+    if os.path.exists(path):
+        with open(path, encoding='utf-8') as stream:
+            current = stream.read()
+    if current != text:
+        objects._atomic_write(path, text)
+    return path
+
+
+def mounted_hand_urdf_path(hand_path):
+    """Return a URDF of the hand `hand_path` on its mount (hand_model.mount_urdf), cached.
+
+    The hand is turned to HAND_ORIENTATION on the mount.
+    """
+    with open(hand_path, encoding='utf-8') as stream:
+        hand = stream.read()
+    rot = np.array(pb.getMatrixFromQuaternion(HAND_ORIENTATION)).reshape(3, 3)
+    text = hand_model.mount_urdf(hand, pb.getEulerFromQuaternion(HAND_ORIENTATION),
+                                 tuple(float(v) for v in rot.T @ (0.0, 0.0, 1.0)))
+    name = os.path.splitext(os.path.basename(hand_path))[0]
+    return _write_if_changed(os.path.join(objects.cache_dir(), f'{name}_mounted.urdf'), text)
+
+
+def hand_urdf_path(implicit_cylinders=False, inertia_scale=None):
     """Return the hand's URDF: the repository's urdf/amph_hand.urdf, else a generated copy.
 
     implicit_cylinders: a generated copy (in the cache) whose collision cylinders are
     hand_model.URDF_MARGIN wider and longer, for URDF_USE_IMPLICIT_CYLINDER (see World).
+    inertia_scale: a generated copy with these phalanx inertia factors ({finger: factor},
+    hand_model.generate_urdf) instead of hand_model.INERTIA_SCALE.
     """
-    if implicit_cylinders:
-        path = os.path.join(objects.cache_dir(), 'amph_hand_implicit_cylinders.urdf')
-        text = hand_model.generate_urdf(cylinder_pad=hand_model.URDF_MARGIN)
-        current = None
-        if os.path.exists(path):
-            with open(path, encoding='utf-8') as stream:
-                current = stream.read()
-        if current != text:
-            objects._atomic_write(path, text)
-        return path
+    if implicit_cylinders or inertia_scale is not None:
+        pad = hand_model.URDF_MARGIN if implicit_cylinders else 0.0
+        text = hand_model.generate_urdf(cylinder_pad=pad, inertia_scale=inertia_scale)
+        name = 'amph_hand'
+        if implicit_cylinders:
+            name += '_implicit_cylinders'
+        if inertia_scale is not None:
+            name += '_inertia_' + '_'.join(f'{k}{v:g}' for k, v in sorted(inertia_scale.items()))
+        return _write_if_changed(os.path.join(objects.cache_dir(), name + '.urdf'), text)
     here = os.path.dirname(os.path.realpath(__file__))
     for up in (2, 3):
         candidate = os.path.join(here, *(['..'] * up), 'urdf', 'amph_hand.urdf')
         if os.path.exists(candidate):
             return os.path.normpath(candidate)
-    path = os.path.join(objects.cache_dir(), 'amph_hand.urdf')
-    text = hand_model.generate_urdf()
-    if not os.path.exists(path) or open(path, encoding='utf-8').read() != text:
-        objects._atomic_write(path, text)
-    return path
+    return _write_if_changed(os.path.join(objects.cache_dir(), 'amph_hand.urdf'),
+                             hand_model.generate_urdf())
 
 
 @contextlib.contextmanager
@@ -150,7 +190,8 @@ class World:
     def __init__(self, gui=False, timestep=1.0 / 240.0, hand_params=None, collision=True,
                  solver_iterations=50, hinge_friction=True, solver_residual=SOLVER_RESIDUAL,
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
-                 implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None):
+                 implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None,
+                 base=HAND_BASE, inertia_scale=None, lean_broadphase=True):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -178,7 +219,19 @@ class World:
         hand's joints 0.1 s after an offer differ by up to 0.07 rad from the hulls'.
         spinning_friction: None, the fingers' SPINNING_FRICTION and each object's own; a
         number sets both (0 spares every contact point its spinning-friction row).
+        base: HAND_BASE ('mount': slides on a fixed mount, or 'floating': a free base
+        held by a constraint); the hand translates the same way either way (move_hand).
+        inertia_scale: the phalanges' inertia factors ({finger: factor}; None:
+        hand_model.INERTIA_SCALE, the committed URDF's).
+        lean_broadphase: the floor collides as a slab under z = 0 and the hand's links make
+        no pairs among themselves in the broadphase (HAND_COLLISION_GROUP); False: an
+        infinite plane and pybullet's default group, as before. The same contacts either
+        way (pairs are visited in another order, so trajectories part chaotically);
+        collision detection of the held mug 91 -> 75-82 us a step.
         """
+        if base not in ('mount', 'floating'):
+            raise ValueError(f"base must be 'mount' or 'floating', not {base!r}")
+        self.base = base
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
         self.collision = collision
@@ -191,7 +244,16 @@ class World:
                                      physicsClientId=c)
         self.rolling_friction = float(rolling_friction)
         self.spinning_friction = None if spinning_friction is None else float(spinning_friction)
-        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        self.lean_broadphase = bool(lean_broadphase)
+        if lean_broadphase:
+            # A slab under z = 0, not an infinite plane: a plane's bounding box overlaps
+            # every body's, so the object's compound of hulls was tested against it every
+            # step, 45 cm up.
+            plane = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.05),
+                                            collisionFramePosition=(0, 0, -0.05),
+                                            physicsClientId=c)
+        else:
+            plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 3, 0.001),
                                          rgbaColor=(0.55, 0.5, 0.45, 1), physicsClientId=c)
         self.floor = pb.createMultiBody(0, plane, floor_vis, physicsClientId=c)
@@ -209,16 +271,37 @@ class World:
         flags = pb.URDF_USE_INERTIA_FROM_FILE
         if implicit_cylinders:
             flags |= pb.URDF_USE_IMPLICIT_CYLINDER
-        self.hand_urdf = hand_urdf_path(implicit_cylinders)
-        self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, HAND_ORIENTATION,
-                                flags=flags, physicsClientId=c)
+        self.hand_urdf = hand_urdf_path(implicit_cylinders, inertia_scale)
+        if base == 'mount':
+            self.hand_urdf = mounted_hand_urdf_path(self.hand_urdf)
+            self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, useFixedBase=True,
+                                    flags=flags, physicsClientId=c)
+        else:
+            self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, HAND_ORIENTATION,
+                                    flags=flags, physicsClientId=c)
         self.joint_index = {}
         self.link_index = {}
+        slides = {}
         for i in range(pb.getNumJoints(self.hand, physicsClientId=c)):
             info = pb.getJointInfo(self.hand, i, physicsClientId=c)
             self.link_index[info[12].decode()] = i
             if info[2] == pb.JOINT_REVOLUTE:
                 self.joint_index[info[1].decode()] = i
+            elif info[2] == pb.JOINT_PRISMATIC:
+                slides[info[1].decode()] = i
+        #: The palm's link (-1: the base) and the mount's slides, world x, y, z (mount only).
+        self.palm_link = self.link_index['palm'] if base == 'mount' else -1
+        if base == 'mount':
+            # The palm's centre of mass at HAND_POSITION, where the constraint holds a
+            # floating base's (the base's inertial frame).
+            com = pb.getLinkState(self.hand, self.palm_link, computeForwardKinematics=True,
+                                  physicsClientId=c)[0]
+            self._mount_origin = tuple(h + (h - p) for h, p in zip(HAND_POSITION, com))
+            pb.resetBasePositionAndOrientation(self.hand, self._mount_origin, (0, 0, 0, 1),
+                                               physicsClientId=c)
+        self._slides = [slides[n] for n in hand_model.MOUNT_JOINTS] if slides else []
+        hand_links = [i for name, i in self.link_index.items()
+                      if name not in ('carriage_x', 'carriage_y')]
         self.joint_names = tuple(self.joint_index)
         self._indices = [self.joint_index[n] for n in self.joint_names]
         self.model = TendonHand(hand_params)
@@ -233,19 +316,29 @@ class World:
                                      targetVelocities=[0.0] * len(self._indices),
                                      forces=[friction] * len(self._indices),
                                      physicsClientId=c)
-        for i in list(self.link_index.values()) + [-1]:
+        for i in hand_links + [-1]:
             pb.changeDynamics(self.hand, i, lateralFriction=FINGER_FRICTION,
                               spinningFriction=(SPINNING_FRICTION if spinning_friction is None
                                                 else self.spinning_friction),
                               rollingFriction=self.rolling_friction,
                               jointDamping=0.0, physicsClientId=c)
-            # The hand never reaches the floor (it hangs 45 cm up and only lifts); the
-            # infinite plane would otherwise be a collision pair of every link each step.
+            # The hand never reaches the floor (it hangs 45 cm up and only lifts).
             pb.setCollisionFilterPair(self.hand, self.floor, i, -1, 0, physicsClientId=c)
-        self.base_constraint = pb.createConstraint(
-            self.hand, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0), (0, 0, 0), HAND_POSITION,
-            childFrameOrientation=HAND_ORIENTATION, physicsClientId=c)
-        pb.changeConstraint(self.base_constraint, maxForce=2000, physicsClientId=c)
+            # Its links never collide with each other (no URDF_USE_SELF_COLLISION), but as
+            # pybullet's default group they made broadphase pairs (about 75, every step
+            # checked and turned away in the narrow phase): a group of their own, masked
+            # out of their own mask, keeps them out of the pair cache.
+            if lean_broadphase:
+                pb.setCollisionFilterGroupMask(self.hand, i, HAND_COLLISION_GROUP,
+                                               0xFFFF & ~HAND_COLLISION_GROUP,
+                                               physicsClientId=c)
+        self.base_constraint = None
+        if base == 'floating':
+            self.base_constraint = pb.createConstraint(
+                self.hand, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0), (0, 0, 0), HAND_POSITION,
+                childFrameOrientation=HAND_ORIENTATION, physicsClientId=c)
+            pb.changeConstraint(self.base_constraint, maxForce=BASE_FORCE,
+                                physicsClientId=c)
         self.hand_position = HAND_POSITION
         self.object = None
         self.object_name = ''
@@ -298,19 +391,34 @@ class World:
                 [m.duty[k] for k in MOTOR_NAMES])
 
     def move_hand(self, position, orientation=HAND_ORIENTATION):
-        """Drive the hand's base (through its constraint) towards a world pose."""
-        self.hand_position = tuple(position)
-        pb.changeConstraint(self.base_constraint, jointChildPivot=self.hand_position,
-                            jointChildFrameOrientation=orientation, maxForce=2000,
-                            physicsClientId=self.client)
+        """Drive the hand's base towards a world pose (the palm frame's origin there).
+
+        A floating base is pulled there by its constraint; on the mount (which keeps
+        HAND_ORIENTATION: it only translates) each slide's position motor moves to the
+        offset from HAND_POSITION (BASE_GAIN of the way each step), at most BASE_FORCE.
+        """
+        self.hand_position = tuple(float(v) for v in position)
+        if self.base_constraint is not None:
+            pb.changeConstraint(self.base_constraint, jointChildPivot=self.hand_position,
+                                jointChildFrameOrientation=orientation, maxForce=BASE_FORCE,
+                                physicsClientId=self.client)
+            return
+        if max(abs(a - b) for a, b in zip(orientation, HAND_ORIENTATION)) > 1e-6:
+            raise ValueError('the mounted hand only translates (orientation HAND_ORIENTATION)')
+        offsets = [p - h for p, h in zip(self.hand_position, HAND_POSITION)]
+        pb.setJointMotorControlArray(self.hand, self._slides, pb.POSITION_CONTROL,
+                                     targetPositions=offsets, targetVelocities=[0.0] * 3,
+                                     forces=[BASE_FORCE] * 3, positionGains=[BASE_GAIN] * 3,
+                                     velocityGains=[1.0] * 3, physicsClientId=self.client)
 
     def reset_hand(self):
         """Open the hand instantly: joints and motors at zero, base at its home pose."""
         c = self.client
-        pb.resetBasePositionAndOrientation(self.hand, HAND_POSITION, HAND_ORIENTATION,
-                                           physicsClientId=c)
-        pb.resetBaseVelocity(self.hand, (0, 0, 0), (0, 0, 0), physicsClientId=c)
-        for i in self._indices:
+        if self.base_constraint is not None:
+            pb.resetBasePositionAndOrientation(self.hand, HAND_POSITION, HAND_ORIENTATION,
+                                               physicsClientId=c)
+            pb.resetBaseVelocity(self.hand, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        for i in self._slides + self._indices:
             pb.resetJointState(self.hand, i, 0.0, 0.0, physicsClientId=c)
         self.move_hand(HAND_POSITION)
         self.model.reset()
@@ -323,7 +431,11 @@ class World:
         return tuple(np.array(origin) + rot @ np.array(point))
 
     def palm_pose(self):
-        """Return the world position and quaternion of the palm frame (URDF base frame)."""
+        """Return the world position and quaternion of the palm frame (the hand URDF's base)."""
+        if self.palm_link >= 0:
+            state = pb.getLinkState(self.hand, self.palm_link, computeForwardKinematics=True,
+                                    physicsClientId=self.client)
+            return tuple(state[4]), state[5]
         pos, orn = pb.getBasePositionAndOrientation(self.hand, physicsClientId=self.client)
         rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         com_local = pb.getDynamicsInfo(self.hand, -1, physicsClientId=self.client)[3]
