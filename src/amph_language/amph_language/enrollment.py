@@ -45,8 +45,13 @@ SCRIPT = 'enrollment.txt'
 #: Below this many aligned speech frames (10 ms each), only a bias is estimated.
 MIN_FRAMES = 300
 
-#: Relative pull of each transform row towards the identity (0 = plain maximum likelihood).
-TAU = 0.01
+#: Pull of each transform row towards the identity, relative to the data's own weight
+#: (each row's normal equations G w = k become (G + TAU diag G) w = k + TAU diag(G) w_id;
+#: 0 = plain maximum likelihood). Chosen on the tuning voices (bench_language.py --set
+#: tuning --enroll '{"tau": T}'): 0.01, 1, 3, 10, 30 gave trained/untrained success
+#: 90.0/90.0, 93.6/90.4, 95.0/92.2, 91.4/93.9, 88.6/94.3 % and 5, 5, 4, 2, 3 wrong actions
+#: (unadapted: 88.6/91.7 %, 1 wrong); 10 is the one with out-of-grammar actions at 0.
+TAU = 10.0
 
 #: EM passes of the estimation (posteriors recomputed with the adapted means).
 ITERATIONS = 4

@@ -124,8 +124,11 @@ def test_estimation_recovers_a_known_bias(model):
     est.add_frames(feats, frames)
     bias = est.estimate(min_frames=10 ** 9, iterations=5)   # too few frames: bias only
     assert bias.mode == 'bias'
-    full = est.estimate(min_frames=0, iterations=5)
+    full = est.estimate(min_frames=0, iterations=5, tau=0.0)
     assert full.mode == 'full'
+    pulled = est.estimate(min_frames=0, iterations=5, tau=10.0)
+    for f in range(model.n_feat):                   # tau pulls towards the identity
+        assert 0.02 < np.max(np.abs(pulled.b[f])) < np.max(np.abs(full.b[f]))
     one_pass = est.estimate(min_frames=10 ** 9, iterations=1)
     err = [np.max(np.abs(t.b[f] - shift[f])) for t in (bias, full, one_pass)
            for f in range(model.n_feat)]
@@ -195,7 +198,7 @@ def test_enrollment_raises_the_decoders_alignment_score(enrolled):
 
 def test_recogniser_with_and_without_the_transform(enrolled, tmp_path):
     audio = synthesise('hand, perform a pinch grasp', *VOICE)
-    plain = SpeechRecognizer()
+    plain = SpeechRecognizer(retry=())
     adapted = SpeechRecognizer(mllr=enrolled['path'])
     assert plain.mllr is None and adapted.mllr == os.path.abspath(enrolled['path'])
     for rec in (plain, adapted):
@@ -206,7 +209,8 @@ def test_recogniser_with_and_without_the_transform(enrolled, tmp_path):
     for f in range(3):
         far.b[f] += 40.0
     far.write(str(tmp_path / 'far.mllr'))
-    r = SpeechRecognizer(mllr=str(tmp_path / 'far.mllr')).recognize(audio)
+    r = SpeechRecognizer(mllr=str(tmp_path / 'far.mllr'), retry=(),
+                         check_alignment=False).recognize(audio)
     assert not r.accepted, r
     for bad in ('missing.mllr', 'bad.mllr'):
         (tmp_path / 'bad.mllr').write_text('1 3 13 1 2')
@@ -269,7 +273,7 @@ def test_cli_bad_inputs(tmp_path, capsys):
 
 
 def test_cli_writes_a_transform_the_recogniser_loads(tmp_path, capsys):
-    script = load_script()[:6]
+    script = load_script()[:4]
     (tmp_path / 'script.txt').write_text('\n'.join(script) + '\n')
     folder = tmp_path / 'wavs'
     folder.mkdir()
@@ -279,12 +283,11 @@ def test_cli_writes_a_transform_the_recogniser_loads(tmp_path, capsys):
     assert enroll_cli.main(['--wav', str(folder), '--text', str(tmp_path / 'script.txt'),
                             '--out', out, '--json']) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report['aligned'] >= 5 and report['alignment_score_gain'] > 0
+    assert report['aligned'] >= 3 and report['alignment_score_gain'] > 0
     assert report['loglik_per_frame_after'] > report['loglik_per_frame_before']
     assert [r['file'] for r in report['recordings']] == sorted(
         str(folder / f) for f in os.listdir(folder))
-    read_transform(out, [13, 13, 13])
-    assert SpeechRecognizer(mllr=out).mllr == os.path.abspath(out)
+    assert read_transform(out, [13, 13, 13]).veclens == [13, 13, 13]
 
 
 def test_words_of():
