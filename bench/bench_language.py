@@ -12,6 +12,8 @@ text, which must never act); times NLU (parse + grounding) and speech decoding.
     python bench/bench_language.py --quick    # 3 utterances per sentence
     python bench/bench_language.py --set tuning   # the voices decoder settings were tuned on
     python bench/bench_language.py --agree '{"lw": 6.5, "wip": 0.65}'  # + act only on agreement
+    python bench/bench_language.py --set tuning --enroll   # each voice enrolled (MLLR) first,
+                                                           # beside the same run unadapted
 
 Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
 CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
@@ -30,7 +32,7 @@ from amph_language.dcg import load_corpus
 from amph_language.nlu import Understander
 from amph_language.parser import normalise
 from amph_language.speech import add_noise, SpeechRecognizer, VOICE_HEADS
-from amph_language.synth import synthesise
+from amph_language.synth import synthesise as _synthesise
 from benchlib import machine, save_figure, write_json
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -101,6 +103,71 @@ PAPER = {'trained_success_mean': 80.0,
          'nlu_runtime_s': 0.011}
 
 
+_AUDIO = {}
+
+
+def synthesise(text, voice, speed):
+    """espeak-ng audio, cached: --enroll decodes the same utterances twice."""
+    key = (text, voice, speed)
+    if key not in _AUDIO:
+        _AUDIO[key] = _synthesise(text, voice, speed)
+    return _AUDIO[key]
+
+
+def pick(rec, voice, speed):
+    """The recogniser for a voice: `rec` itself, or its entry in a {(voice, speed): rec}."""
+    return rec[(voice, speed)] if isinstance(rec, dict) else rec
+
+
+def enroll_voices(conditions, options, folder, how=None):
+    """Enroll each voice of `conditions`: its transform file and what enrollment measured.
+
+    The shipped enrollment script (data/enrollment.txt, no sentence or content word of the
+    commands) is synthesised clean at the voice's own speed, aligned and a global MLLR
+    transform estimated from it (amph_language.enrollment).
+    """
+    from amph_language.enrollment import Enroller, load_script
+    how = dict(how or {})
+    make = {k: how.pop(k) for k in ('silence', 'dither') if k in how}
+    script = load_script()
+    out = {}
+    for voice, speed in dict.fromkeys((v, s) for v, s, _ in conditions):
+        cpu0, t0 = time.thread_time(), time.perf_counter()
+        est = Enroller(**make)
+        audio_s = 0.0
+        for sentence in script:
+            audio = _synthesise(sentence, voice, speed)
+            audio_s += audio.size / 16000.0
+            est.add(audio, sentence)
+        transform = est.estimate(**how)
+        path = os.path.join(folder, f'{voice}_{speed}.mllr')
+        transform.write(path)
+        info = {'voice': voice, 'speed': speed, 'mllr': path, 'sentences': len(script),
+                'aligned': sum(u['aligned'] for u in est.utterances), 'frames': est.frames,
+                'audio_s': audio_s, 'mode': transform.mode,
+                'loglik_per_frame_before': est.loglik(),
+                'loglik_per_frame_after': est.loglik(transform),
+                'estimate_cpu_s': time.thread_time() - cpu0,
+                'estimate_wall_s': time.perf_counter() - t0}
+        print(f"enrolled {voice} {speed}: {info['aligned']}/{len(script)} sentences aligned, "
+              f"{est.frames} speech frames, {transform.mode} transform, log likelihood per "
+              f"frame {info['loglik_per_frame_before']:.1f} -> "
+              f"{info['loglik_per_frame_after']:.1f}, {info['estimate_cpu_s']:.1f} s CPU",
+              flush=True)
+        out[(voice, speed)] = (SpeechRecognizer(keyword='hand', mllr=path, **options), info)
+    return out
+
+
+def per_voice(rows):
+    """Success % per voice/speed over every in-grammar utterance of `rows`."""
+    out = {}
+    for r in rows:
+        for o in r['utterances']:
+            ok, n = out.get(f"{o['voice']} {o['speed']}", (0, 0))
+            out[f"{o['voice']} {o['speed']}"] = (ok + (o['kind'] == 'success'), n + 1)
+    return {k: 100.0 * ok / n for k, (ok, n) in out.items()}
+
+
 def second_opinion(rec, second, nlu, audio, got):
     """Decode the audio after the keyword with `second`; return (its command, seconds)."""
     if second is None or got is None or got[0] is None:
@@ -118,6 +185,7 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     audio = synthesise('hand, ' + sentence, voice, speed)
     if noise:
         audio = add_noise(audio, noise[1], np.random.default_rng(seed), kind=noise[0])
+    rec = pick(rec, voice, speed)
     cpu0 = time.thread_time()
     heard = rec.recognize(audio)
     outcome = {'voice': voice, 'speed': speed, 'noise': noise, 'heard': heard.heard,
@@ -308,6 +376,47 @@ def plot(data, path):
                 f" success")
 
 
+def out_of_grammar(rec, nlu, conditions, second=None):
+    """Decode OUT_OF_GRAMMAR in every condition (no action ever); one dict per utterance."""
+    oog = []
+    for i, spoken in enumerate(OUT_OF_GRAMMAR):
+        for j, (voice, speed, noise) in enumerate(conditions):
+            audio = synthesise(spoken, voice, speed)
+            if noise:
+                audio = add_noise(audio, noise[1], np.random.default_rng(50000 + 100 * i + j),
+                                  kind=noise[0])
+            r_ = pick(rec, voice, speed)
+            heard = r_.recognize(audio)
+            r = nlu.understand(heard.text) if heard.accepted else None
+            action = (r.action, r.grasp) if r and r.action else None
+            oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
+                        'heard': heard.heard, 'unaligned': unaligned_command(r_, nlu, heard),
+                        'low_confidence': unaligned_command(r_, nlu, heard, 'low confidence'),
+                        'rival': heard.rival,
+                        'accepted': heard.accepted, 'action': action,
+                        'second': second_opinion(r_, second, nlu, audio, action)})
+    return oog
+
+
+def baseline_summary(rows, oog):
+    """The figures of an unadapted run that --enroll prints beside the enrolled one."""
+    outs = [o for r in rows for o in r['utterances']]
+
+    def pct(which):
+        sel = [o for r in rows if r['set'] == which for o in r['utterances']]
+        return 100.0 * sum(o['kind'] == 'success' for o in sel) / len(sel)
+
+    audio_s = sum(o['audio_s'] for o in outs)
+    cpu = sum(o['decode_cpu_s'] for o in outs)
+    return {'trained_success_pct': pct('trained'), 'untrained_success_pct': pct('untrained'),
+            'wrong_actions_in_grammar': sum(o['wrong_action'] for o in outs),
+            'oog_speech_actions': sum(1 for o in oog if o['action']),
+            'per_voice_success_pct': per_voice(rows),
+            'speech_x_real_time_cpu': audio_s / cpu if cpu else None,
+            'low_confidence_right_commands': sum(o.get('low_confidence') == 'right'
+                                                 for o in outs)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='3 utterances per sentence')
@@ -327,12 +436,24 @@ def main(argv=None):
                          'NLU grounds), \'{"min_keyword_s": 0}\', \'{"max_rival": 0.15}\' '
                          '(deciding-word confidence), \'{"rival_retry": false}\': the '
                          'alternatives src/amph_language/README.md lists as measured')
+    ap.add_argument('--enroll', nargs='?', const='{}', default=None, metavar='JSON',
+                    help='enroll each voice first (the shipped enrollment script, '
+                         'synthesised clean at the voice\'s speed -> its MLLR transform) and '
+                         'decode its utterances with it; the same utterances unadapted are '
+                         'the baseline, run and printed first. JSON: estimation options, '
+                         'e.g. \'{"tau": 1.0}\', \'{"min_frames": 1e9}\' (bias only), '
+                         '\'{"iterations": 1}\', \'{"silence": true}\'')
+    ap.add_argument('--no-baseline', action='store_true',
+                    help='with --enroll: skip the unadapted run (scratch runs; the baseline '
+                         'is the same utterances decoded as without --enroll)')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
     args = ap.parse_args(argv)
     if args.out is None:
         name = 'language.json' if args.set == 'held-out' else 'language_tuning.json'
+        if args.enroll:
+            name = name.replace('.json', '_enroll.json')
         args.out = os.path.join(TOP, 'out', 'bench', name)
     conditions = CONDITIONS if args.set == 'held-out' else TUNING
     conditions = conditions[::4] if args.quick else conditions
@@ -360,10 +481,30 @@ def main(argv=None):
     host = machine()
     print(f"machine: {host['processor']}, {host['cpus']} CPUs; "
           f'recogniser loaded in {load_s:.2f} s')
-    print(f"\n{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}   paper")
-    rows = table(rec, nlu, TRAINED, conditions, 'trained', second)
+    header = f"{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}   paper"
+    under, enrollment, baseline = rec, None, None
+    if args.enroll:
+        import tempfile
+        folder = tempfile.mkdtemp(prefix='amph_enroll_')
+        how = json.loads(args.enroll)
+        if how.get('min_frames') is not None:
+            how['min_frames'] = int(float(how['min_frames']))
+        enrolled = enroll_voices(conditions, options, folder, how)
+        under = {k: r for k, (r, _) in enrolled.items()}
+        enrollment = [info for _, info in enrolled.values()]
+        if not args.no_baseline:
+            print(f'\nbaseline: the same utterances without enrollment\n{header}')
+            base_rows = table(rec, nlu, TRAINED, conditions, 'trained', second)
+            base_rows += table(rec, nlu, UNTRAINED, conditions, 'untrained', second)
+            base_oog = out_of_grammar(rec, nlu, conditions, second)
+            baseline = baseline_summary(base_rows, base_oog)
+            baseline['per_condition_success_pct'] = diagnosis(base_rows)[
+                'per_condition_success_pct']
+        print('\nwith enrollment (each voice decoded with its own transform)')
+    print(f'\n{header}')
+    rows = table(under, nlu, TRAINED, conditions, 'trained', second)
     print('-' * 80)
-    rows += table(rec, nlu, UNTRAINED, conditions, 'untrained', second)
+    rows += table(under, nlu, UNTRAINED, conditions, 'untrained', second)
 
     print('-' * 80)
     diag = diagnosis(rows)
@@ -372,23 +513,7 @@ def main(argv=None):
         vals = [r[key] for r in rows if r['set'] == which]
         return sum(vals) / len(vals)
 
-    # out-of-grammar speech: no action ever
-    oog = []
-    for i, spoken in enumerate(OUT_OF_GRAMMAR):
-        for j, (voice, speed, noise) in enumerate(conditions):
-            audio = synthesise(spoken, voice, speed)
-            if noise:
-                audio = add_noise(audio, noise[1], np.random.default_rng(50000 + 100 * i + j),
-                                  kind=noise[0])
-            heard = rec.recognize(audio)
-            r = nlu.understand(heard.text) if heard.accepted else None
-            action = (r.action, r.grasp) if r and r.action else None
-            oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
-                        'heard': heard.heard, 'unaligned': unaligned_command(rec, nlu, heard),
-                        'low_confidence': unaligned_command(rec, nlu, heard, 'low confidence'),
-                        'rival': heard.rival,
-                        'accepted': heard.accepted, 'action': action,
-                        'second': second_opinion(rec, second, nlu, audio, action)})
+    oog = out_of_grammar(under, nlu, conditions, second)
     oog_actions = [o for o in oog if o['action']]
     oog_text = [nlu.understand(t) for t in OOG_TEXT]
     oog_text_actions = [r.text[:40] for r in oog_text if r.action is not None]
@@ -471,6 +596,21 @@ def main(argv=None):
           f"({decode_s:.1f} s for {audio_s:.1f} s of audio; goal >= 10x); thread CPU time "
           f"{summary['speech_x_real_time_cpu']:.1f}x ({decode_cpu_s:.1f} s); load average "
           f"{load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
+    if baseline is not None:
+        summary['per_voice_success_pct'] = per_voice(rows)
+        b = baseline
+        print('-' * 80)
+        print('enrollment (same utterances; baseline = no transform):')
+        print(f"   trained success {b['trained_success_pct']:5.1f}% -> "
+              f"{summary['trained_success_pct']:5.1f}%, untrained "
+              f"{b['untrained_success_pct']:5.1f}% -> {summary['untrained_success_pct']:5.1f}%"
+              f", wrong actions {b['wrong_actions_in_grammar']} -> "
+              f"{summary['wrong_actions_in_grammar']}, out-of-grammar acted "
+              f"{b['oog_speech_actions']} -> {summary['oog_speech_actions']}, thread CPU x real "
+              f"time {b['speech_x_real_time_cpu']:.1f} -> "
+              f"{summary['speech_x_real_time_cpu']:.1f}")
+        for key, pct in summary['per_voice_success_pct'].items():
+            print(f"   {key:20s} {b['per_voice_success_pct'][key]:5.1f}% -> {pct:5.1f}% success")
     agree = None
     if second is not None:
         agree = agreement_summary(rows, oog)
@@ -486,10 +626,12 @@ def main(argv=None):
            'paper': PAPER, 'set': args.set, 'recognizer_options': json.loads(args.recognizer),
            'conditions': conditions, 'summary': summary,
            'diagnosis': diag, 'agreement': agree, 'rival_trade': trade,
+           'enrollment': enrollment, 'baseline': baseline,
+           'enroll_options': json.loads(args.enroll) if args.enroll else None,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
     write_json(out, args.out)
-    if not args.quick and args.set == 'held-out' and not options:   # the default only
+    if not args.quick and args.set == 'held-out' and not options and not args.enroll:
         png = os.path.join(TOP, 'docs', 'img', 'language_table1.png')
         plot(out, png)
         print(f'wrote {png}')
