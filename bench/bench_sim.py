@@ -316,9 +316,9 @@ def _settings():
         # The little finger's phalanges with twice a solid cylinder's inertia: its cord
         # stable at 240 Hz (hand_model.INERTIA_SCALE).
         'little_inertia_2x': dict(inertia_scale={'little': 2.0}),
-        # The floor an infinite plane and the hand's links in pybullet's default collision
-        # group (pairs among themselves in the broadphase), as before World.lean_broadphase.
-        'plane_floor_self_pairs': dict(lean_broadphase=False),
+        # The floor a slab and the hand's links in a collision group of their own (no
+        # broadphase pairs among themselves; world.LEAN_BROADPHASE).
+        'lean_broadphase': dict(lean_broadphase=True),
         'mug_vhacd': dict(vhacd_mug=True),
         'previous_default': dict(vhacd_mug=True, solver_residual=1e-3),
         'all_50_iterations': dict(solver_residual=1e-7),
@@ -352,7 +352,7 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'no_hinge_friction', 'no_rolling_friction', 'rolling_1e-4', 'contact_threshold_2mm',
             'no_rolling_2mm', 'pids_120hz', 'fast', 'fastest', 'implicit_cylinders',
             'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction',
-            'mount_base', 'little_inertia_2x', 'plane_floor_self_pairs')
+            'mount_base', 'little_inertia_2x', 'lean_broadphase')
 
 
 def rtf_section():

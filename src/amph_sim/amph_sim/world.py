@@ -58,6 +58,16 @@ IMPLICIT_CYLINDERS = False
 HAND_BASE = 'floating'
 #: The hand's links' collision filter group (a bit of pybullet's own: 1 dynamic, 2 static).
 HAND_COLLISION_GROUP = 4
+#: Collide the floor as a slab, not an infinite plane (whose bounding box overlaps every
+#: body's, so the object's compound of hulls is tested against it every step), and put the
+#: hand's links in HAND_COLLISION_GROUP (their ~75 mutual broadphase pairs, never collided,
+#: leave the pair cache). Collision detection of the held mug 89.9 -> 81.2 us a step (paired
+#: on identical states, load 6.6) and the mug routine 9.8x vs 9.6x (30 seeded rounds, load
+#: 4.6-6.9): within the rounds' noise. The grasps held 18-20/20 on seeds 0-19, but on
+#: seeds 20-59 the pitcher 33 (37 without), the gelatin box 31 (33), the spoon 35 (38) of
+#: 40, no block better, and the fingers touched the stand 3-30 times less (mug routine,
+#: seeds 0-2; not understood): False.
+LEAN_BROADPHASE = False
 #: The most force (N) the base's constraint or each slide's motor applies.
 BASE_FORCE = 2000.0
 #: The slides' position gain: each step a slide's motor sets its speed to BASE_GAIN x the
@@ -191,7 +201,7 @@ class World:
                  solver_iterations=50, hinge_friction=True, solver_residual=SOLVER_RESIDUAL,
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
                  implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None,
-                 base=HAND_BASE, inertia_scale=None, lean_broadphase=True):
+                 base=HAND_BASE, inertia_scale=None, lean_broadphase=LEAN_BROADPHASE):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -223,11 +233,10 @@ class World:
         held by a constraint); the hand translates the same way either way (move_hand).
         inertia_scale: the phalanges' inertia factors ({finger: factor}; None:
         hand_model.INERTIA_SCALE, the committed URDF's).
-        lean_broadphase: the floor collides as a slab under z = 0 and the hand's links make
-        no pairs among themselves in the broadphase (HAND_COLLISION_GROUP); False: an
-        infinite plane and pybullet's default group, as before. The same contacts either
-        way (pairs are visited in another order, so trajectories part chaotically);
-        collision detection of the held mug 91 -> 75-82 us a step.
+        lean_broadphase: True, the floor collides as a slab under z = 0 and the hand's
+        links make no pairs among themselves in the broadphase (HAND_COLLISION_GROUP);
+        False (LEAN_BROADPHASE, the default), an infinite plane and pybullet's default
+        group. The same kinds of contact either way, visited in another order.
         """
         if base not in ('mount', 'floating'):
             raise ValueError(f"base must be 'mount' or 'floating', not {base!r}")

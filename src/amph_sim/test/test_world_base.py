@@ -95,8 +95,9 @@ def test_the_little_finger_with_twice_the_inertia_closes_within_its_limits():
         w.close()
 
 
-def test_the_floor_catches_a_dropped_object():
-    w = World()
+@pytest.mark.parametrize('lean', [False, True])
+def test_the_floor_catches_a_dropped_object(lean):
+    w = World(lean_broadphase=lean)
     try:
         w.place_object('062_dice')
         w.drop_stand()
@@ -104,5 +105,20 @@ def test_the_floor_catches_a_dropped_object():
         lo, hi = w._object_meta['bounds']
         height = w.object_position()[2]
         assert 0.0 < height < max(hi[i] - lo[i] for i in range(3))   # resting on z = 0
+    finally:
+        w.close()
+
+
+def test_the_lean_broadphase_keeps_the_hands_contacts_with_object_and_stand():
+    w = World(lean_broadphase=True)
+    try:
+        c = w.client
+        w.place_object('025_mug', randomize=True, seed=0)
+        w.set_setpoints(dict(zip(MOTOR_NAMES, load_postures()['cylindrical'].targets)))
+        touched = set()
+        for _ in range(600):
+            w.step(4)
+            touched |= {p[2] for p in pb.getContactPoints(w.hand, physicsClientId=c)}
+        assert w.object in touched and w.stand in touched    # the little finger on the stand
     finally:
         w.close()
