@@ -56,9 +56,11 @@ URDF_MARGIN = 0.001
 #: 2.35-2.49 at 240 Hz, and closing on nothing it ends with the distal joint 1.3 rad
 #: hyperextended, past its joint limits. {'little': 2.0} (a numerical armature; World's
 #: inertia_scale) brings it to 1.85, as the index (1.79): the finger closes as the ring
-#: does, and holding the mug the solver needs 16.6 iterations a step instead of 22.1 (mean
-#: of 14 seeded rounds), but the spoon held 17/20 on seeds 0-19 and 20-39 (19/20 without),
-#: so the committed URDF keeps solid cylinders.
+#: does and the free hand's solver needs 4 iterations a step instead of 10-35. Holding the
+#: mug the iterations are the contacts' (17.8 vs 18.9 a step, mean of 14 seeded rounds; 16.6
+#: vs 22.1 with World's lean_broadphase), and on seeds 0-19 the spoon and the dice held
+#: 17/20 (apple 18, mug 19, seeds 20-39: 19, pitcher 20, gelatin box 18, banana 20), so the
+#: committed URDF keeps solid cylinders.
 INERTIA_SCALE = {}
 
 
