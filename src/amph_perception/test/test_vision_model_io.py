@@ -78,3 +78,29 @@ def test_save_is_atomic_and_replaces(tmp_path):
     save_model_file(path, build_model('cnn'), ModelInfo('cnn', 'b'))
     assert load_model_file(path)[1].version == 'b'
     assert os.listdir(tmp_path) == ['m.pt']
+
+
+@pytest.mark.parametrize('channels', [3, 6])
+def test_files_with_and_without_the_block_one_tap_load_in_their_own_layout(channels):
+    torch.manual_seed(2)
+    old = build_model('cnn', channels).eval()
+    new = build_model('cnn', channels, tap_first=True).eval()
+    assert new.tap_first and not old.tap_first
+    assert new.head.in_features == old.head.in_features + 2 * 16
+    prep = 'exposure-1-centre' if channels == 6 else 'exposure-1'
+    old.preprocessing = new.preprocessing = prep
+    for model in (old, new):
+        loaded, _info = model_from_bytes(model_to_bytes(model, ModelInfo('cnn', 'v1')))
+        assert loaded.tap_first == model.tap_first
+        x = torch.randn(2, channels, 60, 80)
+        with torch.no_grad():
+            assert torch.equal(model(x), loaded(x))
+    # A head that fits neither layout is refused with the layer's shapes, not a traceback.
+    state = old.state_dict()
+    state['head.weight'] = torch.zeros(6, 7)
+    from safetensors.torch import save as st_save
+    data = model_to_bytes(old, ModelInfo('cnn', 'v1'))
+    meta = __import__('json').loads(data[8:8 + int.from_bytes(data[:8], 'little')])
+    bad = st_save({k: v.contiguous() for k, v in state.items()}, metadata=meta['__metadata__'])
+    with pytest.raises(ValueError, match='weights do not fit cnn'):
+        model_from_bytes(bad)

@@ -32,6 +32,27 @@ def test_cnn_head_sees_colour_statistics_and_three_scales():
                           torch.tensor([[0.5, 0.0, -0.5]] * 2), atol=1e-5)
 
 
+def test_cnn_taps_are_the_mean_and_maximum_of_blocks_one_to_four():
+    torch.manual_seed(3)
+    x = _batch(2, 3)
+    for tap_first, blocks in ((True, (0, 1, 2, 3)), (False, (1, 2, 3))):
+        model = build_model('cnn', 3, tap_first=tap_first).eval()
+        with torch.no_grad():
+            feats = model.embed(x)
+            expected, f, block = [], x, -1
+            for layer in model.features:
+                f = layer(f)
+                if isinstance(layer, torch.nn.ReLU):
+                    block += 1
+                    if block in blocks:
+                        expected += [f.mean(dim=(2, 3)), f.amax(dim=(2, 3))]
+        assert feats.shape[1] == 6 + sum(e.shape[1] for e in expected)
+        assert torch.allclose(feats[:, 6:], torch.cat(expected, dim=1), atol=1e-6)
+    # Block 1 (16 channels) adds its mean and maximum: 32 more inputs to the output layer.
+    assert (build_model('cnn', 6, tap_first=True).head.in_features
+            == build_model('cnn', 6).head.in_features + 32)
+
+
 def test_cnn_posteriors_average_the_mirror_and_mlp_does_not():
     torch.manual_seed(1)
     x = _batch(3, 1).numpy()

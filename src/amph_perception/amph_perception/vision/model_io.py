@@ -19,7 +19,7 @@ from amph_common import GRASPS
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from amph_perception.vision.models import ARCHITECTURES, build_model
+from amph_perception.vision.models import ARCHITECTURES, build_model, cnn_tap_first
 from amph_perception.vision.preprocess import (CENTRE_PREPROCESSING, channels_of,
                                                check_preprocessing, EXPOSURE_PREPROCESSING,
                                                LEGACY_PREPROCESSING, PREPROCESSING)
@@ -171,7 +171,12 @@ def model_from_bytes(data):
         tensors = st_load(data)
     except Exception as exc:  # safetensors raises its own error types
         raise ValueError(f'corrupt safetensors data: {exc}') from None
-    model = build_model(arch, channels_of(preprocessing) if arch == 'cnn' else 3)
+    channels = channels_of(preprocessing) if arch == 'cnn' else 3
+    tap_first = None
+    if arch == 'cnn' and 'head.weight' in tensors and tensors['head.weight'].ndim == 2:
+        # Files from before the block-1 tap have a smaller output layer: build that layout.
+        tap_first = cnn_tap_first(int(tensors['head.weight'].shape[1]), channels)
+    model = build_model(arch, channels, tap_first=tap_first)
     try:
         model.load_state_dict(tensors, strict=True)
     except RuntimeError as exc:

@@ -62,8 +62,11 @@ class GraspCNN(nn.Module):
     """Small CNN: four 3x3 conv blocks (three strided) and one linear layer.
 
     The output layer sees multi-scale features: the average and the maximum of each channel
-    of blocks 2, 3 and 4 (so small parts such as the dice's pips or the banana's yellow stay
-    visible beside the coarse shape), plus the mean and spread of each input colour channel.
+    of blocks 2, 3 and 4, and of block 1 too with `tap_first` (an option, TAP_FIRST: at
+    30x40 a dice of 13x13 pixels in the centre view still spans several positions), so
+    small parts stay visible beside the coarse shape, plus the mean and spread of each
+    input colour channel. A file loads in its own layout (model_io finds it from the
+    output layer's size).
     Posteriors are averaged over the image and its mirror (`flip_average`). With 6 input
     channels (the full view and the centre view, preprocess.CENTRE_PREPROCESSING) only the
     first convolution and the colour statistics grow.
@@ -72,8 +75,12 @@ class GraspCNN(nn.Module):
     #: Inference averages the posteriors of the image and its left-right mirror.
     flip_average = True
 
-    def __init__(self, num_classes=NUM_CLASSES, width=16, in_channels=3):
-        """Build the network; `width` is the channel count of the first block."""
+    def __init__(self, num_classes=NUM_CLASSES, width=16, in_channels=3, tap_first=False):
+        """Build the network; `width` is the channel count of the first block.
+
+        `tap_first`: block 1's average and maximum feed the output layer too (2 * width
+        more features).
+        """
         super().__init__()
         w = width
         self.in_channels = int(in_channels)
@@ -82,19 +89,23 @@ class GraspCNN(nn.Module):
             *_block(w, 2 * w, 2),      # 15x20
             *_block(2 * w, 4 * w, 2),  # 8x10
             *_block(4 * w, 4 * w, 1))
-        # Outputs (after ReLU) of blocks 2, 3 and 4 feed the output layer.
+        # Outputs (after ReLU) of blocks 2, 3 and 4 (and 1 with tap_first) feed the output.
         relus = [i for i, m in enumerate(self.features) if isinstance(m, nn.ReLU)]
-        self._taps = frozenset(relus[1:])
-        self.head = nn.Linear(2 * (2 + 4 + 4) * w + 2 * self.in_channels, num_classes)
+        self.tap_first = bool(tap_first)
+        self._taps = frozenset(relus if self.tap_first else relus[1:])
+        taps = (1 if self.tap_first else 0) + 2 + 4 + 4
+        self.head = nn.Linear(2 * taps * w + 2 * self.in_channels, num_classes)
 
     def embed(self, x):
-        """Return what the output layer sees (N, 20 * width + 2 * in_channels)."""
+        """Return what the output layer sees (N, 20 * width + 2 * in_channels, + 2 * width)."""
         outs = list(_mean_std(x))
         f = x
         for i, layer in enumerate(self.features):
             f = layer(f)
             if i in self._taps:
-                outs += [f.mean(dim=(2, 3)), f.amax(dim=(2, 3))]
+                # The maximum by max pooling: the same values as amax, and its backward
+                # pass routes each gradient to one position (6x faster than amax's here).
+                outs += [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
         return torch.cat(outs, dim=1)
 
     def forward(self, x):
@@ -105,13 +116,32 @@ class GraspCNN(nn.Module):
 #: Architecture names as carried by amph_msgs/GraspModel.architecture.
 ARCHITECTURES = {'paper_mlp': PaperMLP, 'cnn': GraspCNN}
 DEFAULT_ARCHITECTURE = 'cnn'
+#: Whether new CNNs feed block 1's average and maximum to the output layer too (GraspCNN
+#: tap_first). Measured on 4 validation folds of the training pool, two seeds: wrong images
+#: of 840 at the end of adaptation 23 / 32 against 28 / 30 without, after a full retrain
+#: 23 / 24 against 23 / 25 (dice 7 / 14 against 11 / 14): noise, for ~4 % more retrain
+#: time, so not the default.
+TAP_FIRST = False
 
 
-def build_model(architecture, in_channels=None):
+def cnn_tap_first(head_inputs, in_channels, width=16):
+    """Return whether a CNN whose output layer has `head_inputs` inputs taps block 1.
+
+    Files written before the block-1 tap have 20 * width + 2 * in_channels; None when the
+    count fits neither layout.
+    """
+    for tap_first in (False, True):
+        if head_inputs == 2 * ((1 if tap_first else 0) + 10) * width + 2 * in_channels:
+            return tap_first
+    return None
+
+
+def build_model(architecture, in_channels=None, tap_first=None):
     """Return a freshly initialised network of the named architecture.
 
     `in_channels` is the input's channel count (preprocess.channels_of the preprocessing);
-    None: that of the current preprocessing.
+    None: that of the current preprocessing. `tap_first` (CNN only): None is TAP_FIRST;
+    False builds the layout of older files.
     """
     if in_channels is None:
         in_channels = channels_of(PREPROCESSING)
@@ -120,4 +150,7 @@ def build_model(architecture, in_channels=None):
                          f'(known: {", ".join(ARCHITECTURES)})')
     if in_channels not in (3, 6):
         raise ValueError(f'unsupported input channel count {in_channels} (3 or 6)')
+    if architecture == 'cnn':
+        return GraspCNN(in_channels=in_channels,
+                        tap_first=TAP_FIRST if tap_first is None else tap_first)
     return ARCHITECTURES[architecture](in_channels=in_channels)
