@@ -135,10 +135,12 @@ def enroll_voices(conditions, options, folder, how=None):
         cpu0, t0 = time.thread_time(), time.perf_counter()
         est = Enroller(**make)
         audio_s = 0.0
+        reading = []
         for sentence in script:
             audio = _synthesise(sentence, voice, speed)
             audio_s += audio.size / 16000.0
             est.add(audio, sentence)
+            reading.append((sentence, audio))
         transform = est.estimate(**how)
         path = os.path.join(folder, f'{voice}_{speed}.mllr')
         transform.write(path)
@@ -154,7 +156,26 @@ def enroll_voices(conditions, options, folder, how=None):
               f"frame {info['loglik_per_frame_before']:.1f} -> "
               f"{info['loglik_per_frame_after']:.1f}, {info['estimate_cpu_s']:.1f} s CPU",
               flush=True)
+        info['reading'] = reading
         out[(voice, speed)] = (SpeechRecognizer(keyword='hand', mllr=path, **options), info)
+    return out
+
+
+def reading_actions(rec, nlu, enrolled):
+    """Return the actions each voice's enrollment reading gave without and with its transform.
+
+    The reading is other speech without the keyword (and the transform's own data).
+    """
+    out = {'without': [], 'with': [], 'utterances': 0}
+    for (voice, speed), (adapted, info) in enrolled.items():
+        for sentence, audio in info.pop('reading'):
+            out['utterances'] += 1
+            for key, r_ in (('without', rec), ('with', adapted)):
+                heard = r_.recognize(audio)
+                r = nlu.understand(heard.text) if heard.accepted else None
+                if r is not None and r.action is not None:
+                    out[key].append({'voice': voice, 'speed': speed, 'spoken': sentence,
+                                     'heard': heard.heard, 'action': [r.action, r.grasp]})
     return out
 
 
@@ -482,7 +503,7 @@ def main(argv=None):
     print(f"machine: {host['processor']}, {host['cpus']} CPUs; "
           f'recogniser loaded in {load_s:.2f} s')
     header = f"{'sentence':40s} {'%succ':>6s} {'%spch':>6s} {'%pars':>6s} {'wrong':>6s}   paper"
-    under, enrollment, baseline = rec, None, None
+    under, enrollment, baseline, reading = rec, None, None, None
     if args.enroll:
         import tempfile
         folder = tempfile.mkdtemp(prefix='amph_enroll_')
@@ -491,7 +512,15 @@ def main(argv=None):
             how['min_frames'] = int(float(how['min_frames']))
         enrolled = enroll_voices(conditions, options, folder, how)
         under = {k: r for k, (r, _) in enrolled.items()}
+        reading = reading_actions(rec, nlu, enrolled)
         enrollment = [info for _, info in enrolled.values()]
+        print(f"the enrollment reading itself (other speech, no keyword): "
+              f"{len(reading['without'])} of {reading['utterances']} sentences acted "
+              f"unadapted, {len(reading['with'])} with the voice's transform", flush=True)
+        for key in ('without', 'with'):
+            for o in reading[key]:
+                print(f"   {key} transform: {o['spoken']!r} ({o['voice']} {o['speed']}) heard "
+                      f"{o['heard']!r} -> {o['action']}")
         if not args.no_baseline:
             print(f'\nbaseline: the same utterances without enrollment\n{header}')
             base_rows = table(rec, nlu, TRAINED, conditions, 'trained', second)
@@ -627,6 +656,7 @@ def main(argv=None):
            'conditions': conditions, 'summary': summary,
            'diagnosis': diag, 'agreement': agree, 'rival_trade': trade,
            'enrollment': enrollment, 'baseline': baseline,
+           'reading_actions': reading,
            'enroll_options': json.loads(args.enroll) if args.enroll else None,
            'sentences': rows, 'out_of_grammar_speech': oog,
            'out_of_grammar_text_actions': oog_text_actions}
