@@ -494,7 +494,8 @@ def main(argv=None):
         result['models'][spec] = experiment(arch, px, y, objs, pxt, yt, objt, args.step,
                                             args.seed)
         result['models'][spec]['preprocessing'] = prep or PREPROCESSING
-    npz = os.path.join(TOP, 'out', 'bench', 'vision_inputs.npz')
+    # One file per run: two runs at once must not share (and delete) each other's inputs.
+    npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{os.getpid()}.npz')
     os.makedirs(os.path.dirname(npz), exist_ok=True)
     np.savez(npz, x=x, y=y, frame=images[0])
     for spec, arch, prep in specs:
@@ -502,7 +503,7 @@ def main(argv=None):
             continue
         spec_npz = npz
         if prep and prep != PREPROCESSING:
-            spec_npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{prep}.npz')
+            spec_npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{os.getpid()}_{prep}.npz')
             np.savez(spec_npz, x=inputs[prep][0], y=y, frame=images[0])
         print(f'{spec}: speed and memory', flush=True)
 
