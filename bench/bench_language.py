@@ -31,7 +31,7 @@ import numpy as np
 from amph_language.dcg import load_corpus
 from amph_language.nlu import Understander
 from amph_language.parser import normalise
-from amph_language.speech import add_noise, SpeechRecognizer, VOICE_HEADS
+from amph_language.speech import add_noise, KWS_THRESHOLDS, SpeechRecognizer, VOICE_HEADS
 from amph_language.synth import synthesise as _synthesise
 from benchlib import machine, save_figure, write_json
 
@@ -68,6 +68,31 @@ OUT_OF_GRAMMAR = [
     'hand, what time is it', 'hand, pass me the salt', 'hand, open the door',
     'hand, turn off the light', 'hand me a cup', 'close the window', 'good morning',
     'perform a spherical grasp', 'open hand', 'hand, grab the bottle',
+]
+#: Ordinary speech (everyday sentences, none of data/enrollment.txt): "hand" as a noun or a
+#: verb, a few addressing the hand without a command, command words in other senses; decoded
+#: in every condition like OUT_OF_GRAMMAR, as spoken (no keyword added): must never act.
+OTHER_SPEECH = [
+    'I left my keys on the kitchen counter this morning',
+    'Can you tell me where the nearest bus stop is',
+    'We are going to visit my sister next weekend',
+    'Please close the door when you leave the room',
+    'The meeting was moved to three o\'clock on Friday',
+    'My hand hurts after carrying the shopping bags',
+    'She waved her hand at the people across the street',
+    'Give me a hand with these heavy boxes please',
+    'Hand me the remote control from the sofa',
+    'Hand, I think it is going to rain today',
+    'Hand, what did you do with my glasses',
+    'On the other hand the train is much cheaper',
+    'I need to buy milk and eggs on the way home',
+    'The children played football in the park all afternoon',
+    'Did you remember to feed the cat before work',
+    'He opened a new shop near the railway station',
+    'Let us stop for lunch at the little cafe',
+    'It was a long drive but the view was worth it',
+    'Turn left at the lights and then go straight on',
+    'Hand, that was a really good film last night',
 ]
 OOG_TEXT = ['open the door', 'pass me the salt', 'grasp the cup', 'perform a grasp grasp',
             'open a pinch grasp', 'stop a tripod grasp', 'perform the hand', 'no', 'hand',
@@ -201,7 +226,7 @@ def second_opinion(rec, second, nlu, audio, got):
     return {'understood': got2, 'heard': heard.heard, 'decode_s': time.perf_counter() - t0}
 
 
-def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
+def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=False):
     voice, speed, noise = cond
     audio = synthesise('hand, ' + sentence, voice, speed)
     if noise:
@@ -212,7 +237,10 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None):
     outcome = {'voice': voice, 'speed': speed, 'noise': noise, 'heard': heard.heard,
                'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s,
                'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason,
-               'rival': heard.rival, 'rival_value': heard.rival_value}
+               'rival': heard.rival, 'rival_value': heard.rival_value,
+               'keyword_s': rec.keyword_seconds() if heard.keyword else None, 'kws': None}
+    if heard.accepted and sweep:
+        outcome['kws'] = kws_levels(rec, audio, heard)
     if not heard.accepted:
         outcome['result'] = 'fail_speech'
         outcome['wrong_action'] = False
@@ -280,10 +308,10 @@ def diagnosis(rows):
             {k: 100.0 * ok / n for k, (ok, n) in per_cond.items()}}
 
 
-def table(rec, nlu, sentences, conditions, label, second=None):
+def table(rec, nlu, sentences, conditions, label, second=None, sweep=False):
     rows = []
     for k, (sentence, expected) in enumerate(sentences):
-        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i, second)
+        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i, second, sweep)
                 for i, c in enumerate(conditions)]
         n = len(outs)
         text = nlu.understand(sentence)
@@ -397,17 +425,23 @@ def plot(data, path):
                 f" success")
 
 
-def out_of_grammar(rec, nlu, conditions, second=None):
-    """Decode OUT_OF_GRAMMAR in every condition (no action ever); one dict per utterance."""
+def out_of_grammar(rec, nlu, conditions, second=None, phrases=None, seed=50000,
+                   sweep=False):
+    """Decode OUT_OF_GRAMMAR (or `phrases`) in every condition (no action ever); one dict each.
+
+    sweep: also record which KWS_THRESHOLDS the keyword spotter fires at (see kws_levels).
+    """
     oog = []
-    for i, spoken in enumerate(OUT_OF_GRAMMAR):
+    for i, spoken in enumerate(OUT_OF_GRAMMAR if phrases is None else phrases):
         for j, (voice, speed, noise) in enumerate(conditions):
             audio = synthesise(spoken, voice, speed)
             if noise:
-                audio = add_noise(audio, noise[1], np.random.default_rng(50000 + 100 * i + j),
+                audio = add_noise(audio, noise[1], np.random.default_rng(seed + 100 * i + j),
                                   kind=noise[0])
             r_ = pick(rec, voice, speed)
+            cpu0 = time.thread_time()
             heard = r_.recognize(audio)
+            cpu = time.thread_time() - cpu0
             r = nlu.understand(heard.text) if heard.accepted else None
             action = (r.action, r.grasp) if r and r.action else None
             oog.append({'spoken': spoken, 'voice': voice, 'speed': speed, 'noise': noise,
@@ -415,8 +449,72 @@ def out_of_grammar(rec, nlu, conditions, second=None):
                         'low_confidence': unaligned_command(r_, nlu, heard, 'low confidence'),
                         'rival': heard.rival,
                         'accepted': heard.accepted, 'action': action,
+                        'reason': heard.reason, 'audio_s': heard.audio_s, 'decode_cpu_s': cpu,
+                        'keyword_s': r_.keyword_seconds() if heard.keyword else None,
+                        'kws': kws_levels(r_, audio, heard) if sweep and action else None,
                         'second': second_opinion(r_, second, nlu, audio, action)})
     return oog
+
+
+def kws_levels(rec, audio, heard):
+    """Return the KWS_THRESHOLDS at which the keyword spotter confirms the path's keyword.
+
+    Called right after rec.recognize(audio) (its last decode is the accepted path's).
+    """
+    if not heard.keyword:
+        return []
+    return [th for th in KWS_THRESHOLDS if rec.keyword_fires(audio, threshold=th)]
+
+
+def script_reading(rec, nlu, conditions):
+    """Decode the enrollment script (clean, each voice at its speed; other speech, no keyword).
+
+    helper-28's finding (reading_actions): the shipped recogniser acts on some of these; with
+    --kws-sweep each action also records the thresholds the keyword spotter confirms.
+    """
+    from amph_language.enrollment import load_script
+    out = []
+    for voice, speed in dict.fromkeys((v, s) for v, s, _ in conditions):
+        r_ = pick(rec, voice, speed)
+        for sentence in load_script():
+            audio = synthesise(sentence, voice, speed)
+            heard = r_.recognize(audio)
+            r = nlu.understand(heard.text) if heard.accepted else None
+            action = (r.action, r.grasp) if r and r.action else None
+            out.append({'spoken': sentence, 'voice': voice, 'speed': speed, 'noise': None,
+                        'heard': heard.heard, 'action': action,
+                        'keyword_s': r_.keyword_seconds() if heard.keyword else None,
+                        'kws': kws_levels(r_, audio, heard) if action else None})
+    return out
+
+
+def kws_trade(rows, oog, other, reading=()):
+    """What confirming the keyword with the spotter at each threshold would leave.
+
+    Counted, without retry, on what this run acted on: success per set, right commands lost,
+    wrong ones left, out-of-grammar and other-speech actions left; the same for a longer
+    minimum keyword (keyword_s >= t, the grammar path's keyword segment).
+    """
+    outs = [o for r in rows for o in r['utterances']]
+
+    def row(keep):
+        out = {}
+        for which in ('trained', 'untrained'):
+            sel = [o for r in rows if r['set'] == which for o in r['utterances']]
+            out[f'{which}_success_pct'] = 100.0 * sum(
+                o['kind'] == 'success' and keep(o) for o in sel) / len(sel)
+        out['right_lost'] = sum(o['kind'] == 'success' and not keep(o) for o in outs)
+        out['wrong_left'] = sum(o['kind'] == 'wrong action' and keep(o) for o in outs)
+        out['oog_speech_actions'] = sum(1 for o in oog if o['action'] and keep(o))
+        out['other_speech_actions'] = sum(1 for o in other if o['action'] and keep(o))
+        out['reading_actions'] = sum(1 for o in reading if o['action'] and keep(o))
+        return out
+
+    kws = [{'kws_threshold': th, **row(lambda o, th=th: th in (o.get('kws') or ()))}
+           for th in KWS_THRESHOLDS]
+    dur = [{'min_keyword_s': t, **row(lambda o, t=t: (o.get('keyword_s') or 0.0) >= t)}
+           for t in (0.2, 0.3, 0.35, 0.4, 0.45)]
+    return {'kws': kws, 'min_keyword_s': dur}
 
 
 def baseline_summary(rows, oog):
@@ -467,6 +565,12 @@ def main(argv=None):
     ap.add_argument('--no-baseline', action='store_true',
                     help='with --enroll: skip the unadapted run (scratch runs; the baseline '
                          'is the same utterances decoded as without --enroll)')
+    ap.add_argument('--kws-sweep', action='store_true',
+                    help='for every command acted on, also run the keyword spotter at each of '
+                         'speech.KWS_THRESHOLDS (option kws_threshold) and print what '
+                         'confirming the keyword at each would leave (also for a longer '
+                         'min_keyword_s); costs decoding time, so speed figures of such a run '
+                         'exclude it')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -531,9 +635,10 @@ def main(argv=None):
                 'per_condition_success_pct']
         print('\nwith enrollment (each voice decoded with its own transform)')
     print(f'\n{header}')
-    rows = table(under, nlu, TRAINED, conditions, 'trained', second)
+    sweep = args.kws_sweep
+    rows = table(under, nlu, TRAINED, conditions, 'trained', second, sweep)
     print('-' * 80)
-    rows += table(under, nlu, UNTRAINED, conditions, 'untrained', second)
+    rows += table(under, nlu, UNTRAINED, conditions, 'untrained', second, sweep)
 
     print('-' * 80)
     diag = diagnosis(rows)
@@ -542,8 +647,10 @@ def main(argv=None):
         vals = [r[key] for r in rows if r['set'] == which]
         return sum(vals) / len(vals)
 
-    oog = out_of_grammar(under, nlu, conditions, second)
+    oog = out_of_grammar(under, nlu, conditions, second, sweep=sweep)
     oog_actions = [o for o in oog if o['action']]
+    other = out_of_grammar(under, nlu, conditions, None, OTHER_SPEECH, 70000, sweep)
+    other_actions = [o for o in other if o['action']]
     oog_text = [nlu.understand(t) for t in OOG_TEXT]
     oog_text_actions = [r.text[:40] for r in oog_text if r.action is not None]
 
@@ -567,6 +674,11 @@ def main(argv=None):
         'text_nlu_success_pct': 100.0 * sum(r['text_ok'] for r in rows) / len(rows),
         'oog_speech_utterances': len(oog), 'oog_speech_actions': len(oog_actions),
         'oog_speech_actions_clean': sum(1 for o in oog_actions if not o['noise']),
+        'other_speech_utterances': len(other), 'other_speech_actions': len(other_actions),
+        'other_speech_actions_clean': sum(1 for o in other_actions if not o['noise']),
+        'other_speech_x_real_time_cpu': sum(o['audio_s'] for o in other) / max(
+            1e-9, sum(o['decode_cpu_s'] for o in other)),
+        'kws_threshold': rec.kws_threshold, 'min_keyword_s': rec.min_keyword_s,
         'oog_text_utterances': len(OOG_TEXT), 'oog_text_actions': len(oog_text_actions),
         'nlu_median_ms': statistics.median(times),
         'nlu_p95_ms': float(np.percentile(times, 95)),
@@ -606,6 +718,27 @@ def main(argv=None):
     for o in oog_actions:
         print(f"   out-of-grammar {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
               f"{o['heard']!r} -> {o['action']}")
+    print(f"other speech (ordinary sentences, OTHER_SPEECH): {summary['other_speech_actions']} "
+          f"of {summary['other_speech_utterances']} acted ("
+          f"{summary['other_speech_actions_clean']} clean)  (goal 0)")
+    for o in other_actions:
+        print(f"   other speech {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
+              f"{o['heard']!r} -> {o['action']}")
+    script = script_reading(under, nlu, conditions) if sweep else []
+    if sweep:
+        print(f"the enrollment script read as commands (clean, no keyword): "
+              f"{sum(1 for o in script if o['action'])} of {len(script)} acted")
+    kws = kws_trade(rows, oog, other, script) if sweep else None
+    if kws is not None:
+        print('confirming, without retry, what this run acted on (keyword spotter at '
+              'threshold t / keyword segment >= t s):')
+        for key in ('kws_threshold', 'min_keyword_s'):
+            for t in kws['kws' if key == 'kws_threshold' else key]:
+                print(f"   {key} {t[key]:<8g}: trained {t['trained_success_pct']:5.1f}%, "
+                      f"untrained {t['untrained_success_pct']:5.1f}%, right lost "
+                      f"{t['right_lost']}, wrong left {t['wrong_left']}, out-of-grammar "
+                      f"{t['oog_speech_actions']}, other speech {t['other_speech_actions']}, "
+                      f"enrollment script {t['reading_actions']}")
     print(f"alignment check turned away: {summary['unaligned_right_commands']} right and "
           f"{summary['unaligned_wrong_commands']} wrong in-grammar commands, "
           f"{summary['unaligned_oog_actions']} out-of-grammar actions")
@@ -658,7 +791,9 @@ def main(argv=None):
            'enrollment': enrollment, 'baseline': baseline,
            'reading_actions': reading,
            'enroll_options': json.loads(args.enroll) if args.enroll else None,
-           'sentences': rows, 'out_of_grammar_speech': oog,
+           'kws_trade': kws, 'other_speech_actions': other_actions,
+           'script_reading': script,
+           'sentences': rows, 'out_of_grammar_speech': oog, 'other_speech': other,
            'out_of_grammar_text_actions': oog_text_actions}
     write_json(out, args.out)
     if not args.quick and args.set == 'held-out' and not options and not args.enroll:

@@ -69,6 +69,13 @@ DECIDING = {
 #: on (SpeechRecognizer max_rival; chosen on the tuning voices, bench_language.py).
 MAX_RIVAL = 0.15
 
+#: Keyword confirmation (SpeechRecognizer kws_threshold): audio after the keyword's end that
+#: the keyword spotter also hears (seconds), the default threshold (None = no check) and the
+#: thresholds bench_language.py --kws-sweep measures on (see the package README).
+KWS_MARGIN_S = 0.2
+KWS_THRESHOLD = None
+KWS_THRESHOLDS = (1e-40, 1e-35, 1e-30, 1e-25, 1e-20)
+
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
 PRONUNCIATIONS = 'pronunciations.txt'
 
@@ -243,7 +250,8 @@ class SpeechRecognizer:
                  garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
                  heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
-                 mllr=None, mllr_check=True, **options):
+                 mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
+                 kws_margin_s=KWS_MARGIN_S, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -290,6 +298,13 @@ class SpeechRecognizer:
         any decoder is built. None or '' = the model as shipped.
         mllr_check: the alignment check's decoders (check_alignment, rival_align) load the
         transform too (False: they score with the shipped model).
+        kws_threshold: confirm the keyword the grammar search found with pocketsphinx's own
+        keyphrase search (the keyword's phones scored against a phone loop, firing above
+        this threshold) on the audio from the start to kws_margin_s after the keyword's
+        segment; a command (or a keyword said alone) is acted on only when it fires there
+        (reason "keyword not confirmed" otherwise). The grammar search forces the keyword
+        onto the start of any speech. None = no such check. Measured on the tuning voices
+        for KWS_THRESHOLDS (bench_language.py --kws-sweep); see the package README.
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -329,6 +344,12 @@ class SpeechRecognizer:
         self.rival_retry = bool(rival_retry)
         self._lattice_dir = tempfile.TemporaryDirectory(prefix='amph_lattice_')
         self.mllr_check = bool(mllr_check)
+        self._hmm_dict = (hmm, full_dict)
+        self._spotters = {}
+        self.kws_margin_s = float(kws_margin_s)
+        self.kws_threshold = None if kws_threshold is None else float(kws_threshold)
+        if self.kws_threshold is not None and self.keyword:
+            self.spotter(self.kws_threshold)   # built now: a bad threshold fails here
         self.aligner = (self._make_decoder(hmm, words, full_dict, search=False,
                                            adapted=self.mllr_check)
                         if check_alignment else None)
@@ -362,6 +383,59 @@ class SpeechRecognizer:
             decoder.add_jsgf_string('command', self.jsgf)
             decoder.activate_search('command')
         return decoder
+
+    def spotter(self, threshold):
+        """Return a keyphrase-search decoder of the keyword at `threshold` (cached)."""
+        threshold = float(threshold)
+        if threshold not in self._spotters:
+            hmm, full_dict = self._hmm_dict
+            self._spotters[threshold] = self._make_decoder(
+                hmm, set(self.keyword.split()), full_dict, search=False,
+                keyphrase=self.keyword, kws_threshold=threshold)
+        return self._spotters[threshold]
+
+    def keyword_end(self):
+        """Return the last frame of the keyword in the last decode's path, else None."""
+        kw = self.keyword.split()
+        segs = [(w, s, e) for w, s, e in self.last_seg if not w.startswith(('<', '['))]
+        if not kw or [_base_word(w) for w, _, _ in segs[:len(kw)]] != kw:
+            return None
+        return segs[len(kw) - 1][2]
+
+    def keyword_fires(self, audio, threshold=None, end=None):
+        """Return whether the keyword spotter finds the keyword in the keyword's audio.
+
+        The audio is `audio` (int16, the utterance as given to recognize) from its start to
+        kws_margin_s after frame `end` (default the keyword's end in the last decode's path),
+        dithered as the search's; threshold: the spotter's (default kws_threshold).
+        """
+        threshold = self.kws_threshold if threshold is None else threshold
+        end = self.keyword_end() if end is None else end
+        if end is None or threshold is None:
+            return False
+        stop = (end + 1) * (RATE // 100) + int(self.kws_margin_s * RATE)
+        heard = self._dithered(np.ascontiguousarray(audio[:stop], dtype=np.int16),
+                               self.dither)
+        d = self.spotter(threshold)
+        d.start_utt()
+        d.process_raw(heard.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        return hyp is not None and self.keyword in hyp.hypstr.split()
+
+    def _confirm_keyword(self, audio, result):
+        """Turn the command (or arming) away when the keyword spotter does not confirm it."""
+        if (self.kws_threshold is None or not result.keyword
+                or not (result.accepted or result.reason.startswith('keyword alone'))):
+            return
+        if self.keyword_fires(audio):
+            return
+        if result.reason.startswith('keyword alone'):
+            self._armed_until = None
+        result.accepted, result.text, result.keyword = False, '', False
+        result.reason = (f'keyword not confirmed: the keyword spotter (threshold '
+                         f'{self.kws_threshold:g}) did not find {self.keyword!r} where the '
+                         f'path {result.heard!r} has it')
 
     def _decode(self, audio, decoder=None):
         d = decoder or self.decoder
@@ -397,6 +471,7 @@ class SpeechRecognizer:
             heard = self._dithered(audio, dither)
             self._decoded = None
             self._interpret(self._decode(heard, decoder), result, at)
+            self._confirm_keyword(audio, result)
             if result.accepted and self.accept is not None and not self.accept(result.text):
                 result.accepted, result.text = False, ''
                 result.reason = f'not a command: {result.heard!r}'

@@ -18,7 +18,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import Int16MultiArray, String
 
-from amph_language.speech import AudioError, load_wav, MAX_RIVAL, RATE, SpeechRecognizer
+from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_RIVAL, RATE,
+                                  SpeechRecognizer)
 
 
 class SpeechNode(Node):
@@ -43,6 +44,10 @@ class SpeechNode(Node):
                         'down) has a rival command word in the lattice of at least this '
                         'posterior is not published (logged as "low confidence"); <= 0 = '
                         'no such check'))
+        self.declare_parameter('kws_threshold', KWS_THRESHOLD or 0.0, d(
+            description='confirm the keyword with pocketsphinx\'s keyphrase search at this '
+                        'threshold (e.g. 1e-30) on the keyword\'s audio before a command is '
+                        'published (logged as "keyword not confirmed"); <= 0 = no such check'))
         self.declare_parameter('mllr', '', d(
             description='the wearer\'s speaker transform (sphinx MLLR file written by '
                         '`ros2 run amph_language enroll`); empty = none. A missing or '
@@ -54,6 +59,8 @@ class SpeechNode(Node):
         max_rival = float(self.get_parameter('max_rival').value)
         options = dict(keyword=self.get_parameter('keyword').value,
                        max_rival=max_rival if max_rival > 0 else None)
+        kws = float(self.get_parameter('kws_threshold').value)
+        options['kws_threshold'] = kws if kws > 0 else None
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''
         if mllr:

@@ -397,3 +397,36 @@ def test_rival_align_acts_when_the_words_outscore_the_rival(monkeypatch):
                         lambda _audio, text: 1.0 if 'open' in text else 0.5)
     result = rec.recognize(audio)
     assert not result.accepted and result.reason.startswith('low confidence'), result
+
+
+def test_keyword_spotter_turns_ordinary_speech_away_and_passes_a_command():
+    # espeak-ng en-us at 130 wpm: the grammar search forces 'hand' onto the start of this
+    # sentence and the recogniser as shipped acts on it (a grasp); pocketsphinx's keyphrase
+    # search finds no 'hand' in the audio of that keyword segment
+    spoken = synthesise("The meeting was moved to three o'clock on Friday", 'en-us', 130)
+    plain = SpeechRecognizer(keyword='hand', kws_threshold=None)
+    assert plain.recognize(spoken).accepted
+    rec = SpeechRecognizer(keyword='hand', kws_threshold=1e-30)
+    result = rec.recognize(spoken)
+    assert not result.accepted and not result.keyword
+    assert result.reason.startswith('keyword not confirmed'), result
+    assert not rec.keyword_fires(spoken, threshold=1e-40)
+    command = synthesise('hand, open hand', 'en-us', 160)
+    result = rec.recognize(command)
+    assert result.accepted and result.text == 'open hand', result
+    assert rec.keyword_fires(command)
+
+
+def test_keyword_spotter_also_guards_arming(monkeypatch):
+    # a path of the keyword alone arms the recogniser only when the spotter confirms it
+    rec = SpeechRecognizer(keyword='hand', kws_threshold=1e-30, retry=(), min_keyword_s=0.0)
+    monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None: 'hand')
+    audio = synthesise('hand', 'en-us', 160)
+    monkeypatch.setattr(rec, 'keyword_fires', lambda _audio: True)
+    assert rec.recognize(audio, at=0.0).reason.startswith('keyword alone')
+    assert rec._armed_until is not None
+    rec._armed_until = None
+    monkeypatch.setattr(rec, 'keyword_fires', lambda _audio: False)
+    result = rec.recognize(audio, at=10.0)
+    assert result.reason.startswith('keyword not confirmed'), result
+    assert rec._armed_until is None
