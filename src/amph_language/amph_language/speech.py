@@ -14,9 +14,13 @@ alone arms the recogniser for the next utterance. Partial hypotheses (the search
 outside a final state) are rejected by parsing them and by the voice grammar's one-word
 rule, and so are paths that end in a verb the voice grammar allows no bare use of. A
 keyword path shorter than MIN_KEYWORD_S counts as no keyword (the search squeezes a keyword
-it forces onto other speech into a few frames). A partial path after the keyword is decoded
-again with stronger dither, with more Gaussians per frame, then with pocketsphinx's default
-language weight and insertion penalty (RETRY); this was chosen on espeak-ng voices
+it forces onto other speech into a few frames), and the keyword of a path is confirmed by
+pocketsphinx's own keyphrase search (KWS_THRESHOLD) on the audio up to just after it: the
+grammar search forces the keyword onto the start of any speech, ordinary sentences too
+(the spotter alone, on whole utterances, missed "hand" too often: the grammar still finds
+it). A partial path after the keyword is decoded again with stronger dither, with more
+Gaussians per frame, then with pocketsphinx's default language weight and insertion
+penalty (RETRY); this was chosen on espeak-ng voices
 disjoint from the benchmark's held-out ones (bench/bench_language.py --set tuning).
 A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
 rival in the decode's word lattice (another command word at the same time, of posterior
@@ -42,8 +46,10 @@ RATE = 16000
 #: stronger dither, more Gaussians per frame, then pocketsphinx's default lw/wip.
 RETRY = ({'dither': 60.0}, {'topn': 8}, {'lw': 6.5, 'wip': 0.65})
 
-#: A keyword shorter than this (seconds) was forced onto other speech (tuning voices).
-MIN_KEYWORD_S = 0.2
+#: A keyword shorter than this (seconds) was forced onto other speech (tuning voices: 0.2
+#: until the other-speech sets; 0.28 kept every command and turned away 11 of the 16
+#: enrollment-script sentences acted on with 0.2; a spoken "hand" lasted >= 0.32 s).
+MIN_KEYWORD_S = 0.28
 
 #: Head words the voice grammar allows where the parser's grammar allows any noun (see
 #: make_jsgf's heads): a grasp type names a grasp or grip, a number a finger count, and
@@ -73,7 +79,7 @@ MAX_RIVAL = 0.15
 #: the keyword spotter also hears (seconds), the default threshold (None = no check) and the
 #: thresholds bench_language.py --kws-sweep measures on (see the package README).
 KWS_MARGIN_S = 0.2
-KWS_THRESHOLD = None
+KWS_THRESHOLD = 1e-35
 KWS_THRESHOLDS = (1e-40, 1e-35, 1e-30, 1e-25, 1e-20)
 
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
@@ -277,6 +283,8 @@ class SpeechRecognizer:
         else the path counts as one without the keyword: a keyword the search forced onto
         other speech was often squeezed into its minimum length (0.11-0.14 s where a
         spoken "hand" took 0.3-0.45 s; bench_language.py --set tuning). 0 = no check.
+        MIN_KEYWORD_S 0.28 (was 0.2) was chosen on the tuning voices with the ordinary
+        sentences of bench_language.py --kws-sweep (OTHER_SPEECH, the enrollment script).
         heads: restrict the voice grammar's nouns, e.g. VOICE_HEADS (see make_jsgf; None =
         every noun the parser's grammar allows).
         max_rival: a command whose deciding word (DECIDING: grasp type, open/close, stop,
@@ -303,8 +311,9 @@ class SpeechRecognizer:
         this threshold) on the audio from the start to kws_margin_s after the keyword's
         segment; a command (or a keyword said alone) is acted on only when it fires there
         (reason "keyword not confirmed" otherwise). The grammar search forces the keyword
-        onto the start of any speech. None = no such check. Measured on the tuning voices
-        for KWS_THRESHOLDS (bench_language.py --kws-sweep); see the package README.
+        onto the start of any speech. None = no such check. KWS_THRESHOLD (1e-35) was
+        chosen on the tuning voices among KWS_THRESHOLDS (bench_language.py --set tuning
+        --kws-sweep): no right command lost there, 1e-30 lost 17; see the package README.
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.

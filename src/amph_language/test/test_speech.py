@@ -5,9 +5,9 @@ import pytest
 import soundfile
 
 from amph_language.nlu import Understander
-from amph_language.speech import (AudioError, DECIDING, Endpointer, load_wav, MIN_KEYWORD_S,
-                                  PRONUNCIATIONS, RATE, read_htk_lattice, rivals,
-                                  SpeechRecognizer, to_mono_16k, VOICE_HEADS)
+from amph_language.speech import (AudioError, DECIDING, Endpointer, KWS_THRESHOLD, load_wav,
+                                  MIN_KEYWORD_S, PRONUNCIATIONS, RATE, read_htk_lattice,
+                                  rivals, SpeechRecognizer, to_mono_16k, VOICE_HEADS)
 from amph_language.synth import synthesise
 
 
@@ -106,6 +106,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
         monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None, h=heard: h)
         monkeypatch.setattr(rec, 'aligner', None)  # no alignment check of made-up paths
         monkeypatch.setattr(rec, 'min_keyword_s', 0.0)  # made-up paths have no segments
+        monkeypatch.setattr(rec, 'kws_threshold', None)  # nor a keyword's audio
         result = rec.recognize(audio)
         assert result.accepted is accepted, (heard, result)
         if not accepted:
@@ -114,7 +115,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
 
 def test_a_partial_path_is_decoded_again(monkeypatch):
     rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0}, {'topn': 8}),
-                           check_alignment=False, min_keyword_s=0.0)
+                           check_alignment=False, min_keyword_s=0.0, kws_threshold=None)
     assert len(rec.retry) == 2 and rec.retry[0] == (60.0, rec.decoder)
     assert rec.retry[1][1] is not rec.decoder and rec.retry[1][1].config['topn'] == 8
     audio = synthesise('hand, perform a pinch grasp', 'en-us', 160)
@@ -222,6 +223,7 @@ def test_a_partial_path_ending_in_a_verb_is_not_acted_on(rec, monkeypatch):
     audio = synthesise('hand, pass me the salt', 'en-us', 160)
     monkeypatch.setattr(rec, 'aligner', None)
     monkeypatch.setattr(rec, 'min_keyword_s', 0.0)
+    monkeypatch.setattr(rec, 'kws_threshold', None)
     for heard, accepted in [('hand not fingers open', False), ('hand please release', False),
                             ('hand no stop', True), ('hand power down', True),
                             ('hand no open the hand', True)]:
@@ -256,7 +258,7 @@ def test_accept_refuses_a_command_and_the_utterance_is_retried(monkeypatch):
 
 def test_retry_empty_decodes_a_path_less_utterance_again(monkeypatch):
     rec = SpeechRecognizer(keyword='hand', retry=({'dither': 60.0},), retry_empty=True,
-                           check_alignment=False, min_keyword_s=0.0)
+                           check_alignment=False, min_keyword_s=0.0, kws_threshold=None)
     answers = iter(['', 'hand open hand'])
     monkeypatch.setattr(rec, '_decode', lambda _audio, _decoder=None: next(answers))
     result = rec.recognize(synthesise('hand, open hand', 'en-us', 160))
@@ -401,20 +403,23 @@ def test_rival_align_acts_when_the_words_outscore_the_rival(monkeypatch):
 
 def test_keyword_spotter_turns_ordinary_speech_away_and_passes_a_command():
     # espeak-ng en-us at 130 wpm: the grammar search forces 'hand' onto the start of this
-    # sentence and the recogniser as shipped acts on it (a grasp); pocketsphinx's keyphrase
-    # search finds no 'hand' in the audio of that keyword segment
+    # sentence and the recogniser as it was (no spotter, min_keyword_s 0.2) acts on it (a
+    # grasp); pocketsphinx's keyphrase search finds no 'hand' in that keyword's audio
     spoken = synthesise("The meeting was moved to three o'clock on Friday", 'en-us', 130)
-    plain = SpeechRecognizer(keyword='hand', kws_threshold=None)
+    plain = SpeechRecognizer(keyword='hand', kws_threshold=None, min_keyword_s=0.2)
     assert plain.recognize(spoken).accepted
-    rec = SpeechRecognizer(keyword='hand', kws_threshold=1e-30)
+    rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2)   # the default spotter
+    assert rec.kws_threshold == KWS_THRESHOLD is not None
     result = rec.recognize(spoken)
     assert not result.accepted and not result.keyword
     assert result.reason.startswith('keyword not confirmed'), result
     assert not rec.keyword_fires(spoken, threshold=1e-40)
-    command = synthesise('hand, open hand', 'en-us', 160)
-    result = rec.recognize(command)
-    assert result.accepted and result.text == 'open hand', result
-    assert rec.keyword_fires(command)
+    assert not SpeechRecognizer(keyword='hand').recognize(spoken).accepted   # the defaults
+    for command in (synthesise('hand, open hand', 'en-us', 160),
+                    synthesise('hand open hand', 'en-us', 160)):   # with and without a pause
+        result = rec.recognize(command)
+        assert result.accepted and result.text == 'open hand', result
+        assert rec.keyword_fires(command)
 
 
 def test_keyword_spotter_also_guards_arming(monkeypatch):
