@@ -6,7 +6,8 @@ node expects) in several voices and speeds, with and without added noise, ten ut
 sentence; runs them through the speech recogniser (pocketsphinx, grammar generated from the
 parser's) and the NLU (CYK + DCG); prints % success / % fail-speech / % fail-parse per
 sentence beside the paper's figures; counts wrong actions (also for out-of-grammar speech and
-text, which must never act); times NLU (parse + grounding) and speech decoding.
+text, and ordinary sentences, OTHER_SPEECH, which must never act); times NLU (parse +
+grounding) and speech decoding.
 
     python bench/bench_language.py            # ~3-5 min on 2 cores; writes out/bench/language.json
     python bench/bench_language.py --quick    # 3 utterances per sentence
@@ -14,6 +15,8 @@ text, which must never act); times NLU (parse + grounding) and speech decoding.
     python bench/bench_language.py --agree '{"lw": 6.5, "wip": 0.65}'  # + act only on agreement
     python bench/bench_language.py --set tuning --enroll   # each voice enrolled (MLLR) first,
                                                            # beside the same run unadapted
+    python bench/bench_language.py --set tuning --kws-sweep   # + what confirming the keyword
+                                  # (spotter thresholds, longer minimum keyword) would leave
 
 Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
 CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
