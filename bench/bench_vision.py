@@ -486,8 +486,12 @@ def main(argv=None):
                            per_object_train={o: int((objs == o).sum()) for o in set(objs)}),
               'paper': PAPER, 'models': {}, 'speed': {}, 'preprocessing': PREPROCESSING}
     if args.speed_only:
-        with open(args.out) as f:
-            result['models'] = json.load(f)['models']
+        try:
+            with open(args.out) as f:
+                result['models'] = json.load(f)['models']
+        except (OSError, ValueError, KeyError) as err:
+            raise SystemExit(f'bench_vision: --speed-only keeps the curves of --out {args.out}, '
+                             f'which has none: {err}')
     for spec, arch, prep in specs if not args.speed_only else ():
         print(f'{spec}: adaptation experiment', flush=True)
         px, pxt = inputs[prep or PREPROCESSING]
