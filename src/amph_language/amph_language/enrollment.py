@@ -37,7 +37,7 @@ import tempfile
 
 import numpy as np
 
-from amph_language.speech import model_paths
+from amph_language.speech import force_align, model_paths
 
 #: The shipped enrollment script (package data).
 SCRIPT = 'enrollment.txt'
@@ -460,18 +460,9 @@ class Enroller:
         missing = [w for w in words if w not in self.prons]
         if missing:
             raise EnrollmentError(f'not in the pronunciation dictionary: {" ".join(missing)}')
-        d = self.aligner
-        try:
-            d.set_align_text(' '.join(words))
-        except RuntimeError:
+        if force_align(self.aligner, audio, ' '.join(words)) is None:
             return None
-        d.start_utt()
-        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
-        d.end_utt()
-        hyp = d.hyp()
-        if hyp is None or hyp.hypstr.split() != words:
-            return None
-        return [(s.word, s.start_frame, s.end_frame) for s in d.seg()]
+        return [(s.word, s.start_frame, s.end_frame) for s in self.aligner.seg()]
 
     def phones_of(self, word):
         """Return the CI phones of a segment's word ('w(2)' = 2nd variant; fillers: SIL)."""

@@ -178,6 +178,26 @@ def add_noise(audio, snr_db, rng=None, kind='white'):
     return np.clip(np.round(x + noise), -32768, 32767).astype(np.int16)
 
 
+def force_align(d, audio, text, cmn=None):
+    """Force-align `text` (words) to int16 `audio` with the aligning Decoder `d`.
+
+    cmn: a cepstral mean to start from. Returns the hypothesis, or None when the words do
+    not fit (unknown to the aligner, or the alignment ends elsewhere); d.seg() then holds
+    the word segments.
+    """
+    if cmn:
+        d.set_cmn(cmn)
+    try:
+        d.set_align_text(text)
+    except RuntimeError:
+        return None
+    d.start_utt()
+    d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+    d.end_utt()
+    hyp = d.hyp()
+    return hyp if hyp is not None and hyp.hypstr.split() == text.split() else None
+
+
 @dataclass
 class SpeechResult:
     """What the recogniser heard in one utterance."""
@@ -633,17 +653,8 @@ class SpeechRecognizer:
 
     def _force_align(self, d, audio, text):
         """Force-align `text` to `audio` with aligner `d`; the hypothesis, or None if no fit."""
-        if self.last_cmn:
-            d.set_cmn(self.last_cmn)  # start from the cepstral mean the search ended with
-        try:
-            d.set_align_text(text)
-        except RuntimeError:
-            return None
-        d.start_utt()
-        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
-        d.end_utt()
-        hyp = d.hyp()
-        return hyp if hyp is not None and hyp.hypstr.split() == text.split() else None
+        # Start from the cepstral mean the search ended with.
+        return force_align(d, audio, text, cmn=self.last_cmn)
 
     def transcribe(self, audio):
         """Decode a whole recording: every speech segment, accepted commands in order."""
