@@ -99,13 +99,27 @@ def label_frames(s, start, count):
         frame.header.frame_id = 'palm_camera'
         sent = len(s['got'])
         label = GraspLabel(grasp=GRASPS[i % 6], source='test')
-        for _ in range(3):                # best effort: the newest frame labels the example
-            s['image_pub'].publish(frame)
-            time.sleep(0.03)
-        s['label_pub'].publish(label)
-        assert wait_until(lambda: len(s['got']) > sent, 10.0), (
-            f'no example for label {i}: ' + s['log'].text()[-1500:])
+        for _attempt in range(5):
+            drops = no_frame_drops(s['log'])
+            for _ in range(3):            # best effort: the newest frame labels the example
+                s['image_pub'].publish(frame)
+                time.sleep(0.03)
+            s['label_pub'].publish(label)
+            # The probe sees the collector's subscriptions before the collector has matched
+            # the probe's camera publisher: a label the collector dropped for want of any
+            # frame (it says so) made no example, so it is sent again with the frame.
+            assert wait_until(lambda: len(s['got']) > sent
+                              or no_frame_drops(s['log']) > drops, 10.0), (
+                f'no example for label {i}: ' + s['log'].text()[-1500:])
+            if len(s['got']) > sent:
+                break
+        assert len(s['got']) > sent, f'no example for label {i}: ' + s['log'].text()[-1500:]
         assert s['got'][-1][1] == stamp_ns(frame.header.stamp)
+
+
+def no_frame_drops(log):
+    return len(re.findall(r'\[example_collector\].*dropped: no camera frame received yet',
+                          log.text()))
 
 
 def recorder_up(s, timeout=60.0):
