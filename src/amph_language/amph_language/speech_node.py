@@ -10,6 +10,7 @@ Only utterances that begin with the keyword (parameter `keyword`, default "hand"
 grammar covers are published, e.g. "hand, perform a pinch grasp" -> "perform a pinch grasp".
 """
 
+import math
 import queue
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -56,11 +57,9 @@ class SpeechNode(Node):
         if self.source not in ('microphone', 'files', 'topic'):
             raise ValueError(f'parameter source must be microphone, files or topic, '
                              f'not {self.source!r}')
-        max_rival = float(self.get_parameter('max_rival').value)
         options = dict(keyword=self.get_parameter('keyword').value,
-                       max_rival=max_rival if max_rival > 0 else None)
-        kws = float(self.get_parameter('kws_threshold').value)
-        options['kws_threshold'] = kws if kws > 0 else None
+                       max_rival=self._check_threshold('max_rival'),
+                       kws_threshold=self._check_threshold('kws_threshold'))
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''
         if mllr:
@@ -95,6 +94,17 @@ class SpeechNode(Node):
                                + (f', speaker transform {self.mllr}' if self.mllr else '')
                                + '); say '
                                f'"{self.recognizer.keyword or ""} <command>"'.replace('  ', ' '))
+
+    def _check_threshold(self, name):
+        """Return a safety check's threshold parameter, None when <= 0 (the check is off).
+
+        NaN or infinity would switch a check off without saying so: refused in one line.
+        """
+        value = float(self.get_parameter(name).value)
+        if not math.isfinite(value):
+            raise ValueError(f'parameter {name} must be a finite number (<= 0 turns its '
+                             f'check off), not {value}')
+        return value if value > 0 else None
 
     def _open_microphone(self):
         try:

@@ -126,3 +126,24 @@ def test_mllr_parameter_loads_a_transform_and_a_bad_file_decodes_unadapted(tmp_p
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        for name in ('max_rival', 'kws_threshold'):
+            try:
+                node = SpeechNode(context=context, parameter_overrides=[
+                    Parameter('source', value='topic'), Parameter(name, value=float('nan'))])
+            except ValueError as exc:
+                assert name in str(exc) and 'finite' in str(exc)
+            else:
+                node.destroy_node()
+                raise AssertionError(f'{name}=nan accepted')
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic'), Parameter('kws_threshold', value=0.0)])
+        assert node.recognizer.kws_threshold is None      # <= 0 still turns it off
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
