@@ -501,6 +501,22 @@ class World:
         self.pose_object_at(self.palm_to_world(target), yaw, anchor=spec.anchor)
         return spec
 
+    @property
+    def stand_width(self):
+        """Return the stand's width (m)."""
+        return self._stand_width
+
+    def set_stand_width(self, width):
+        """Give the stand a new width (m): a column 2 mm to 30 cm wide.
+
+        load_object chooses the object's own stand; renders may draw another. Any other
+        width, NaN included, raises ValueError and leaves the stand as it was.
+        """
+        width = float(width)
+        if not 0.002 <= width <= 0.3:
+            raise ValueError(f'stand width {width!r} m is outside 0.002-0.3 m')
+        self._make_stand(width)
+
     def _make_stand(self, width):
         """(Re)create the stand as a column `width` wide (out of the way)."""
         c = self.client

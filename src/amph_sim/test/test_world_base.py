@@ -122,3 +122,19 @@ def test_the_lean_broadphase_keeps_the_hands_contacts_with_object_and_stand():
         assert w.object in touched and w.stand in touched    # the little finger on the stand
     finally:
         w.close()
+
+
+def test_the_stand_takes_a_width_and_refuses_nonsense():
+    w = World(collision=False)
+    try:
+        w.load_object('062_dice')
+        own = w.stand_width
+        w.set_stand_width(0.05)
+        lo, hi = pb.getAABB(w.stand, physicsClientId=w.client)
+        assert abs((hi[0] - lo[0]) - 0.05) < 0.003       # AABB margin aside
+        for bad in (float('nan'), 0.0, -0.01, 1.0):
+            with pytest.raises(ValueError, match='stand width'):
+                w.set_stand_width(bad)
+        assert w.stand_width == 0.05 and own != 0.05
+    finally:
+        w.close()
