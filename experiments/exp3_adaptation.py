@@ -1,6 +1,6 @@
 """The paper's experiment 3 (adaptation to a new object) through the running system.
 
-    python experiments/exp3_adaptation.py [--train out/render/train] [--test out/render/test]
+    python experiments/exp3_adaptation.py [--train out/render2/train] [--test out/render2/test]
         [--per-object N] [--test-per-object N] [--step 20] [--steps 6] [--rate 20]
 
 The real nodes run as processes (amph_control.bringup.Supervisor, as `bringup` starts
@@ -10,6 +10,10 @@ This script is only the wearer and the observer: it watches /camera/image_raw, r
 each rendered view by its pixels, and labels it on /grasp/label (by the frame's stamp) with
 the object's grasp, so the collector pairs label and frame, the recorder and the trainer
 store the example. Then:
+
+The default views are render_dataset's scene version 2 (out/render2: the stand's width drawn
+per image, the object at least half in view); out/render holds version 1. A training and a
+held-out folder whose .complete markers name different versions are refused.
 
 1. the six known objects' training views (render_dataset seed 1) are labelled, and
    /trainer/retrain FULL trains the first model;
@@ -249,7 +253,8 @@ def run(args):
               'data': {'train': os.path.abspath(args.train), 'test': os.path.abspath(args.test),
                        'base_views': len(base), 'banana_views': len(banana),
                        'held_out_views': len(test), 'per_object': args.per_object,
-                       'test_per_object': args.test_per_object, 'camera_fps': args.rate},
+                       'test_per_object': args.test_per_object, 'camera_fps': args.rate,
+                       'scene_versions': getattr(args, 'scenes', None)},
               'architecture': args.arch, 'steps': [], 'timing_s': {}}
     try:
         for name in ('classifier_node', 'example_collector', 'dataset_recorder',
@@ -392,9 +397,9 @@ def plot(result, path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--train', default=os.path.join(TOP, 'out', 'render', 'train'),
+    parser.add_argument('--train', default=os.path.join(TOP, 'out', 'render2', 'train'),
                         help='render_dataset --seed 1 output (DIR/<grasp>/<id>.png + .json)')
-    parser.add_argument('--test', default=os.path.join(TOP, 'out', 'render', 'test'),
+    parser.add_argument('--test', default=os.path.join(TOP, 'out', 'render2', 'test'),
                         help='render_dataset --seed 2 output (held-out views)')
     parser.add_argument('--per-object', type=int, default=120,
                         help='training views of each of the six objects (0 = all)')
@@ -416,6 +421,13 @@ def main(argv=None):
             print(f'exp3: no rendered views in {folder} (make bench renders them: '
                   f'ros2 run amph_sim render_dataset --seed 1/2 --out DIR)', file=sys.stderr)
             return 1
+    from amph_sim.dataset import folder_version
+    versions = [folder_version(folder) for folder in (args.train, args.test)]
+    if None not in versions and versions[0] != versions[1]:
+        print(f'exp3: {args.train} is scene version {versions[0]} but {args.test} is '
+              f'version {versions[1]}; render both with the same --scenes', file=sys.stderr)
+        return 1
+    args.scenes = versions
     try:
         result = run(args)
     except RuntimeError as exc:

@@ -1,6 +1,8 @@
-"""render_dataset: layout, labels, determinism and distinguishable objects."""
+"""render_dataset: layout, labels, determinism, scene versions and objects in view."""
 
+import hashlib
 import json
+import math
 import os
 
 import cv2
@@ -14,6 +16,8 @@ from amph_sim.objects import OBJECTS
 def _images(folder):
     out = {}
     for grasp in sorted(os.listdir(folder)):
+        if not os.path.isdir(os.path.join(folder, grasp)):
+            continue   # .complete
         for name in sorted(os.listdir(os.path.join(folder, grasp))):
             if name.endswith('.png'):
                 out[f'{grasp}/{name}'] = cv2.imread(os.path.join(folder, grasp, name))
@@ -24,12 +28,27 @@ def _images(folder):
 def rendered(tmp_path_factory):
     base = tmp_path_factory.mktemp('ds')
     runs = []
-    for run, seed in (('a', 3), ('b', 3), ('c', 4)):
+    for run, seed, scenes in (('a', 3, 2), ('b', 3, 2), ('c', 4, 2), ('v1', 3, 1)):
         out = str(base / run)
         assert render_dataset_cli.main(['--out', out, '--per-object', '3', '--seed', str(seed),
-                                        '--width', '80', '--height', '60']) == 0
+                                        '--width', '80', '--height', '60',
+                                        '--scenes', str(scenes)]) == 0
         runs.append(out)
     return runs
+
+
+#: Digests of images the version-1 generator rendered before version 2 existed (commit
+#: ce28507; the 160x120 one is out/render/train/tripod/011_banana_0002.png).
+OLD_DIGESTS = {(3, '062_dice', 1, 80, 60):
+               '3c5aa4dc474d8db8fe5da7ddfe71c31e1364da032e24b96940fb5e6c3f1624ba',
+               (3, '019_pitcher_base', 0, 80, 60):
+               'e15a35127888942d5e58f7bfface16a060848439c40ad62f8e58ff0188bdd1ab',
+               (1, '011_banana', 2, 160, 120):
+               '5834a399267f8bf1e0e07ef2dd0e84f101815a892b89a2bfefd3d296bb45fe7e'}
+
+
+def _digest(image):
+    return hashlib.sha256(np.ascontiguousarray(image).tobytes()).hexdigest()
 
 
 def test_layout_and_sidecars(rendered):
@@ -46,10 +65,134 @@ def test_layout_and_sidecars(rendered):
 
 
 def test_same_seed_same_images_other_seed_other_images(rendered):
-    a, b, c = (_images(r) for r in rendered)
+    a, b, c = (_images(r) for r in rendered[:3])
     assert a.keys() == b.keys() == c.keys()
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert sum(np.array_equal(a[k], c[k]) for k in a) == 0
+
+
+def test_scene_version_1_reproduces_old_images(rendered):
+    from amph_sim.dataset import render_scene, scene_for
+    from amph_sim.world import World
+    v1 = _images(rendered[3])
+    assert _digest(v1['pinch/062_dice_0001.png'][:, :, ::-1]) == OLD_DIGESTS[
+        (3, '062_dice', 1, 80, 60)]
+    assert _digest(v1['hook/019_pitcher_base_0000.png'][:, :, ::-1]) == OLD_DIGESTS[
+        (3, '019_pitcher_base', 0, 80, 60)]
+    # Version 2 (the default) draws other scenes from the same seed.
+    v2 = _images(rendered[0])
+    assert not np.array_equal(v1['pinch/062_dice_0001.png'], v2['pinch/062_dice_0001.png'])
+    world = World(collision=False)
+    try:
+        world.load_object('011_banana')
+        image = render_scene(world, scene_for(1, '011_banana', 2, version=1), 160, 120)
+        assert _digest(image) == OLD_DIGESTS[(1, '011_banana', 2, 160, 120)]
+    finally:
+        world.close()
+
+
+def test_complete_marker_names_the_version(rendered, tmp_path):
+    from amph_sim.dataset import folder_version
+    assert [folder_version(r) for r in rendered] == [2, 2, 2, 1]
+    with open(os.path.join(rendered[0], '.complete')) as stream:
+        assert stream.read().strip() == 'scenes 2'
+    with open(os.path.join(rendered[0], 'pinch', '062_dice_0000.json')) as stream:
+        meta = json.load(stream)
+    assert meta['scenes'] == 2 and 0.01 <= meta['stand_width_m'] <= 0.13
+    assert meta['draws'] >= 1 and meta['in_view'] >= 0.5
+    assert folder_version(os.path.join(rendered[0], 'pinch')) is None
+    # Without its marker a folder is known by its sidecars (none named: made before versions).
+    os.remove(os.path.join(rendered[0], '.complete'))
+    try:
+        assert folder_version(rendered[0]) == 2
+    finally:
+        with open(os.path.join(rendered[0], '.complete'), 'w') as stream:
+            stream.write('scenes 2\n')
+    old = tmp_path / 'old'
+    (old / 'pinch').mkdir(parents=True)
+    (old / 'pinch' / '062_dice_0000.json').write_text(json.dumps({'object': '062_dice'}))
+    assert folder_version(str(old)) == 1
+
+
+def test_camera_constants_match_the_world():
+    from amph_sim import dataset, world as world_module
+    from amph_sim.world import World
+    assert dataset.CAMERA_FOV == world_module.CAMERA_FOV
+    world = World(collision=False)
+    try:
+        _eye, rot = world.camera_pose()
+    finally:
+        world.close()
+    expected = dataset._rotation((0, 0, 1), dataset.CAMERA_YAW)
+    assert np.allclose(rot, expected, atol=1e-4)
+
+
+def test_stand_width_is_drawn_independently_of_the_object():
+    from amph_sim.dataset import scene_for, STAND_RANGE
+    widths = {name: [scene_for(5, name, k)['stand_width'] for k in range(60)]
+              for name in OBJECTS}
+    for name, values in widths.items():
+        assert STAND_RANGE[0] <= min(values) < 0.015, name   # thinner than any own stand
+        assert 0.11 < max(values) <= STAND_RANGE[1], name    # as wide as the pitcher's
+    medians = [float(np.median(v)) for v in widths.values()]
+    assert max(medians) / min(medians) < 1.6
+    # Version 1 has no drawn width: the stand stays the object's own.
+    assert 'stand_width' not in scene_for(5, '062_dice', 0, version=1)
+
+
+def _wide_mask(world, scene, width=80, height=60, k=3):
+    """Render the scene's object mask on a canvas k times wider and higher, same focal length.
+
+    Return (fraction of the mask's bounding box inside the frame, mask pixels in the frame
+    / all mask pixels); the frame is the canvas's centre width x height.
+    """
+    import pybullet as pb
+
+    from amph_sim.dataset import frame_tangents, render_scene
+    render_scene(world, dict(scene, noise=0.0), 8, 6)
+    eye, rot = world._last_eye, world._last_rot
+    fov = math.degrees(2 * math.atan(k * frame_tangents(width / height)[1]))
+    view = pb.computeViewMatrix(tuple(eye), tuple(eye + rot[:, 0]), tuple(rot[:, 2]))
+    proj = pb.computeProjectionMatrixFOV(fov, width / height, 0.01, 5.0)
+    seg = pb.getCameraImage(width * k, height * k, view, proj, renderer=pb.ER_TINY_RENDERER,
+                            physicsClientId=world.client)[4]
+    mask = np.asarray(seg).reshape(height * k, width * k) == world.object
+    ys, xs = np.nonzero(mask)
+    if not len(xs):
+        return 0.0, 0.0
+    left, top = width * (k - 1) // 2, height * (k - 1) // 2
+    cut_x = max(0, min(xs.max() + 1, left + width) - max(xs.min(), left))
+    cut_y = max(0, min(ys.max() + 1, top + height) - max(ys.min(), top))
+    box = (xs.max() + 1 - xs.min()) * (ys.max() + 1 - ys.min())
+    frame = mask[top:top + height, left:left + width].sum()
+    return cut_x * cut_y / box, frame / mask.sum()
+
+
+def test_version_2_keeps_the_object_in_view():
+    # Measured on the rendered segmentation mask (not on the generator's own geometry): the
+    # object's bounding box at least half in the frame (less a pixel's rounding). The old
+    # generator's pitcher #12 of seed 1 (7 cm away, a quarter in view) shows the check bites.
+    from amph_sim.dataset import scene_for, view_fraction
+    from amph_sim.world import World
+    world = World(collision=False)
+    try:
+        world.load_object('019_pitcher_base')
+        old = scene_for(1, '019_pitcher_base', 12, version=1)
+        box, _pixels = _wide_mask(world, old)
+        assert box < 0.3 and view_fraction('019_pitcher_base', old)[1] < 0.5
+        redrawn = 0
+        for name in OBJECTS:
+            world.load_object(name)
+            for k in range(6):
+                scene = scene_for(11, name, k)
+                box, pixels = _wide_mask(world, scene)
+                assert box > 0.47 and pixels > 0.3, (name, k, box, pixels)
+                # The generator's geometry never claims more than the mask shows.
+                assert scene['in_view'] <= box + 0.03, (name, k, scene['in_view'], box)
+                redrawn += scene['draws'] > 1
+        assert redrawn > 0   # some placements were rejected: the constraint is active
+    finally:
+        world.close()
 
 
 def test_every_object_is_in_view():
@@ -79,3 +222,13 @@ def test_bad_input_one_line(capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and '013_apple' in err
     assert render_dataset_cli.main(['--out', str(tmp_path), '--per-object', '0']) == 2
+    with pytest.raises(SystemExit) as exit_info:
+        render_dataset_cli.main(['--out', str(tmp_path), '--scenes', '3'])
+    assert exit_info.value.code == 2
+
+
+def test_help_documents_scenes(capsys):
+    with pytest.raises(SystemExit):
+        render_dataset_cli.main(['--help'])
+    out = capsys.readouterr().out
+    assert '--scenes' in out and 'old generator' in out
