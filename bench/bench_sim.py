@@ -252,7 +252,7 @@ def rows_table(names, seeds=(0, 1, 2, 3), seconds=10.0):
     return out
 
 
-def cord_modes(angles=(0.0, 0.5), rate=240.0):
+def cord_modes(angles=(0.0, 0.5), rate=240.0, **world_options):
     """Return the fastest mode of each cord's finger, as omega * dt at `rate` Hz.
 
     For each tendon, the finger's joints (the hand's mass matrix, pb.calculateMassMatrix,
@@ -268,7 +268,7 @@ def cord_modes(angles=(0.0, 0.5), rate=240.0):
 
     from amph_sim.hand_model import TENDON_JOINTS
     from amph_sim.world import _quiet_stdout
-    world = _world()
+    world = _world(**world_options)
     out = {}
     try:
         c, hand = world.client, world.hand
@@ -282,7 +282,7 @@ def cord_modes(angles=(0.0, 0.5), rate=240.0):
             joints_m = mass[-len(movable):, -len(movable):]
             rows = {}
             for motor, joints in TENDON_JOINTS.items():
-                tendon = params.thumb_tendon if motor == 'thumb_flex' else params.finger_tendon
+                tendon = params.tendon_params(motor)
                 cols = [movable.index(world.joint_index[j]) for j in joints]
                 arms = np.array(tendon.moment_arms)
                 stiffness = (tendon.stiffness * np.outer(arms, arms)
@@ -313,9 +313,18 @@ def _settings():
         'default': {},
         # The hand on a fixed mount with three slides instead of a floating base.
         'mount_base': dict(base='mount'),
-        # The little finger's phalanges with twice a solid cylinder's inertia: its cord
-        # stable at 240 Hz (hand_model.INERTIA_SCALE).
+        # The little finger's phalanges with twice a solid cylinder's inertia (instead of the
+        # default 1.5x, hand_model.INERTIA_SCALE; the tips' mass on top either way).
         'little_inertia_2x': dict(inertia_scale={'little': 2.0}),
+        # The hand before the hinge-limit fix (issue #3): solid-cylinder phalanges without
+        # the tips' mass, every cord on the index's moment arms, Bullet's split impulse on.
+        'before_hinge_fix': dict(inertia_scale={}, tip_mass=False, split_impulse=True,
+                                 hand_params=HandParams(arm_scale={})),
+        # One part of the fix at a time taken back.
+        'split_impulse': dict(split_impulse=True),
+        'no_tip_mass': dict(tip_mass=False),
+        'no_little_armature': dict(inertia_scale={}),
+        'index_moment_arms': dict(hand_params=HandParams(arm_scale={})),
         # The floor a slab and the hand's links in a collision group of their own (no
         # broadphase pairs among themselves; world.LEAN_BROADPHASE).
         'lean_broadphase': dict(lean_broadphase=True),
@@ -352,7 +361,8 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'no_hinge_friction', 'no_rolling_friction', 'rolling_1e-4', 'contact_threshold_2mm',
             'no_rolling_2mm', 'pids_120hz', 'fast', 'fastest', 'implicit_cylinders',
             'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction',
-            'mount_base', 'little_inertia_2x', 'lean_broadphase')
+            'mount_base', 'little_inertia_2x', 'lean_broadphase', 'before_hinge_fix',
+            'split_impulse', 'no_tip_mass', 'no_little_armature', 'index_moment_arms')
 
 
 def rtf_section():

@@ -74,9 +74,9 @@
   </joint>
   <link name="index_distal">
     <inertial>
-      <origin xyz="0 0 0.009215" rpy="0 0 0"/>
-      <mass value="0.00574798"/>
-      <inertia ixx="2.92388e-07" ixy="0" ixz="0" iyy="2.92388e-07" iyz="0" izz="2.59378e-07"/>
+      <origin xyz="0 0 0.0124829" rpy="0 0 0"/>
+      <mass value="0.00772323"/>
+      <inertia ixx="5.78636e-07" ixy="0" ixz="0" iyy="5.78636e-07" iyz="0" izz="3.30684e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.009215" rpy="0 0 0"/>
@@ -155,9 +155,9 @@
   </joint>
   <link name="middle_distal">
     <inertial>
-      <origin xyz="0 0 0.01026" rpy="0 0 0"/>
-      <mass value="0.00639981"/>
-      <inertia ixx="3.6896e-07" ixy="0" ixz="0" iyy="3.6896e-07" iyz="0" izz="2.88791e-07"/>
+      <origin xyz="0 0 0.01352" rpy="0 0 0"/>
+      <mass value="0.00837506"/>
+      <inertia ixx="7.03584e-07" ixy="0" ixz="0" iyy="7.03584e-07" iyz="0" izz="3.60098e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.01026" rpy="0 0 0"/>
@@ -236,9 +236,9 @@
   </joint>
   <link name="ring_distal">
     <inertial>
-      <origin xyz="0 0 0.010165" rpy="0 0 0"/>
-      <mass value="0.00569069"/>
-      <inertia ixx="3.11238e-07" ixy="0" ixz="0" iyy="3.11238e-07" iyz="0" izz="2.30473e-07"/>
+      <origin xyz="0 0 0.0132505" rpy="0 0 0"/>
+      <mass value="0.00737019"/>
+      <inertia ixx="5.84263e-07" ixy="0" ixz="0" iyy="5.84263e-07" iyz="0" izz="2.84889e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.010165" rpy="0 0 0"/>
@@ -271,7 +271,7 @@
     <inertial>
       <origin xyz="0 0 0.01938" rpy="0 0 0"/>
       <mass value="0.00857248"/>
-      <inertia ixx="1.21039e-06" ixy="0" ixz="0" iyy="1.21039e-06" iyz="0" izz="2.74319e-07"/>
+      <inertia ixx="1.81558e-06" ixy="0" ixz="0" iyy="1.81558e-06" iyz="0" izz="4.11479e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.01938" rpy="0 0 0"/>
@@ -295,7 +295,7 @@
     <inertial>
       <origin xyz="0 0 0.011115" rpy="0 0 0"/>
       <mass value="0.00491657"/>
-      <inertia ixx="2.81135e-07" ixy="0" ixz="0" iyy="2.81135e-07" iyz="0" izz="1.5733e-07"/>
+      <inertia ixx="4.21702e-07" ixy="0" ixz="0" iyy="4.21702e-07" iyz="0" izz="2.35995e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.011115" rpy="0 0 0"/>
@@ -317,9 +317,9 @@
   </joint>
   <link name="little_distal">
     <inertial>
-      <origin xyz="0 0 0.008835" rpy="0 0 0"/>
-      <mass value="0.00390804"/>
-      <inertia ixx="1.64212e-07" ixy="0" ixz="0" iyy="1.64212e-07" iyz="0" izz="1.25057e-07"/>
+      <origin xyz="0 0 0.011579" rpy="0 0 0"/>
+      <mass value="0.0050876"/>
+      <inertia ixx="3.92811e-07" ixy="0" ixz="0" iyy="3.92811e-07" iyz="0" izz="2.17783e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.008835" rpy="0 0 0"/>
@@ -398,9 +398,9 @@
   </joint>
   <link name="thumb_distal">
     <inertial>
-      <origin xyz="0 0 0.01501" rpy="0 0 0"/>
-      <mass value="0.0114375"/>
-      <inertia ixx="1.1742e-06" ixy="0" ixz="0" iyy="1.1742e-06" iyz="0" izz="6.30493e-07"/>
+      <origin xyz="0 0 0.0185927" rpy="0 0 0"/>
+      <mass value="0.0141045"/>
+      <inertia ixx="2.02689e-06" ixy="0" ixz="0" iyy="2.02689e-06" iyz="0" izz="7.48107e-07"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.01501" rpy="0 0 0"/>

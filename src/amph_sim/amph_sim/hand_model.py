@@ -52,16 +52,18 @@ URDF_MARGIN = 0.001
 #: Rotational inertia of each finger's phalanges (about their centres of mass) relative to
 #: solid cylinders ({finger: factor}, masses unchanged; none: all solid cylinders). The
 #: cords' torques are explicit in PyBullet's step, stable only for omega * dt < 2
-#: (bench_sim.py --cord-modes); the little finger's light phalanges put its cord at
-#: 2.35-2.49 at 240 Hz, and closing on nothing it ends with the distal joint 1.3 rad
-#: hyperextended, past its joint limits. {'little': 2.0} (a numerical armature; World's
-#: inertia_scale) brings it to 1.85, as the index (1.79): the finger closes as the ring
-#: does and the free hand's solver needs 4 iterations a step instead of 10-35. Holding the
-#: mug the iterations are the contacts' (17.8 vs 18.9 a step, mean of 14 seeded rounds; 16.6
-#: vs 22.1 with World's lean_broadphase), and on seeds 0-19 the spoon and the dice held
-#: 17/20 (apple 18, mug 19, seeds 20-39: 19, pitcher 20, gelatin box 18, banana 20), so the
-#: committed URDF keeps solid cylinders.
-INERTIA_SCALE = {}
+#: (bench_sim.py --cord-modes). Solid cylinders alone put the little finger's cord at
+#: 2.35-2.49 at 240 Hz; with the tips' mass (TIP_MASS) and its cord's moment arms scaled to
+#: its thickness (tendon.ARM_SCALE) 1.83-1.97, and with {'little': 1.5} 1.63-1.73 (the index
+#: 1.30-1.39). The factor is a numerical armature, not a measured inertia (the printed
+#: finger's pins, springs, cord and pad, which solid cylinders leave out, add some): it
+#: gives the little finger's cord a margin under the explicit limit. {'little': 2.0} alone,
+#: without the tips, was measured before: 1.85, spoon and dice 17/20 on seeds 0-19.
+INERTIA_SCALE = {'little': 1.5}
+#: Give each distal phalanx its rounded tip's mass (the outer half of the tip sphere it
+#: collides and is drawn with; a little finger's distal 3.9 -> 5.1 g, its inertia about
+#: the DIP joint about doubles). False: solid cylinders only (the URDF before).
+TIP_MASS = True
 
 
 def finger_joint_names(finger):
@@ -145,18 +147,40 @@ def _inertial(mass, com, ixx, iyy, izz):
             f'izz="{izz:.6g}"/>\n    </inertial>\n')
 
 
-def _cylinder_link(name, radius, length, material, tip=False, pad=0.0, inertia_scale=1.0):
+def _with_tip(mass, length, ixx, izz, radius):
+    """Add a rounded tip's mass to a cylinder link (mass, ixx about its centre, izz).
+
+    The tip sphere (radius `radius`, centred on the cylinder's end) adds its outer half to
+    the solid: a hemisphere of DENSITY, centroid 3 r / 8 beyond the end. Returns mass,
+    the centre of mass and ixx, iyy, izz about it.
+    """
+    cap = DENSITY * 2.0 / 3.0 * math.pi * radius ** 3
+    z_cyl, z_cap = length / 2, length + 3.0 * radius / 8.0
+    total = mass + cap
+    z = (mass * z_cyl + cap * z_cap) / total
+    # A hemisphere about its own centroid: 83/320 m r^2 across, 2/5 m r^2 along its axis.
+    cap_xx = 83.0 / 320.0 * cap * radius ** 2
+    across = ixx + mass * (z - z_cyl) ** 2 + cap_xx + cap * (z_cap - z) ** 2
+    return total, (0.0, 0.0, z), across, across, izz + 0.4 * cap * radius ** 2
+
+
+def _cylinder_link(name, radius, length, material, tip=False, pad=0.0, inertia_scale=1.0,
+                   tip_mass=False):
     """Return a cylinder link's URDF; its collision cylinder is `pad` wider and longer.
 
-    inertia_scale multiplies the rotational inertia (about the centre of mass), not the mass.
+    inertia_scale multiplies the rotational inertia (about the centre of mass), not the mass;
+    tip_mass adds the tip's (_with_tip) after that.
     """
     mass, ixx, iyy, izz = cylinder_inertia(radius, length)
     ixx, iyy, izz = (inertia_scale * i for i in (ixx, iyy, izz))
     centre = (0.0, 0.0, length / 2)
+    com = centre
+    if tip and tip_mass:
+        mass, com, ixx, iyy, izz = _with_tip(mass, length, ixx, izz, radius)
     geometry = f'<cylinder radius="{radius:.6g}" length="{length:.6g}"/>'
     collision = (f'<cylinder radius="{radius + pad:.6g}" length="{length + 2 * pad:.6g}"/>'
                  if pad else geometry)
-    parts = [f'  <link name="{name}">\n', _inertial(mass, centre, ixx, iyy, izz)]
+    parts = [f'  <link name="{name}">\n', _inertial(mass, com, ixx, iyy, izz)]
     shapes = [(centre, geometry, collision)]
     if tip:
         sphere = f'<sphere radius="{radius:.6g}"/>'
@@ -193,7 +217,7 @@ def thumb_lengths():
     return tuple(r * HAND_LENGTH for r in THUMB_RATIOS)
 
 
-def generate_urdf(cylinder_pad=0.0, inertia_scale=None):
+def generate_urdf(cylinder_pad=0.0, inertia_scale=None, tip_mass=None):
     """Return the hand's URDF as a string.
 
     cylinder_pad: the finger cylinders collide this much wider (radius) and longer (each
@@ -202,6 +226,7 @@ def generate_urdf(cylinder_pad=0.0, inertia_scale=None):
     (URDF_USE_IMPLICIT_CYLINDER) cylinder with none: padding the exact one by URDF_MARGIN
     gives it the hull's surface (world.World's implicit_cylinders).
     inertia_scale: {finger: factor} instead of INERTIA_SCALE (the committed URDF's).
+    tip_mass: the distal phalanges with their tips' mass (None: TIP_MASS).
     """
     out = ['<?xml version="1.0"?>\n',
            '<!-- Generated by `python -m amph_sim.hand_model`; edit that module, not this '
@@ -227,6 +252,7 @@ def generate_urdf(cylinder_pad=0.0, inertia_scale=None):
                f'rpy="0 0 0"/>\n      <geometry>{box}</geometry>\n    </collision>\n'
                '  </link>\n')
     scales = INERTIA_SCALE if inertia_scale is None else inertia_scale
+    tips = TIP_MASS if tip_mass is None else bool(tip_mass)
     for finger in FINGERS:
         meta, *phalanges = finger_lengths(finger)
         radius = FINGER_RADIUS[finger]
@@ -236,7 +262,8 @@ def generate_urdf(cylinder_pad=0.0, inertia_scale=None):
             link = f'{finger}_{phalanx}'
             out.append(_cylinder_link(link, radius, length, 'finger', tip=(i == 2),
                                       pad=cylinder_pad,
-                                      inertia_scale=scales.get(finger, 1.0)))
+                                      inertia_scale=scales.get(finger, 1.0),
+                                      tip_mass=tips))
             out.append(_joint(finger_joint_names(finger)[i], parent, link, origin,
                               upper=FINGER_LIMITS[i]))
             parent, origin = link, (0.0, 0.0, length)
@@ -253,7 +280,7 @@ def generate_urdf(cylinder_pad=0.0, inertia_scale=None):
     out.append(_joint('thumb_mcp', 'thumb_metacarpal', 'thumb_proximal', (0, 0, meta),
                       upper=THUMB_LIMITS[0]))
     out.append(_cylinder_link('thumb_distal', THUMB_RADIUS, distal, 'finger', tip=True,
-                              pad=cylinder_pad))
+                              pad=cylinder_pad, tip_mass=tips))
     out.append(_joint('thumb_ip', 'thumb_proximal', 'thumb_distal', (0, 0, proximal),
                       upper=THUMB_LIMITS[1]))
     # Camera: x is the optical axis, z the image's up direction (ROS body convention).

@@ -15,13 +15,13 @@ PyBullet has no tendons, so they are modelled here and turned into joint torques
 Units: SI (m, rad, N, N m, s). Motor angles are output-shaft angles (after the gearbox).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 
 from amph_control.pid import PID
 from amph_control.postures import MOTOR_NAMES
 
-from amph_sim.hand_model import ROTATION_JOINT, TENDON_JOINTS
+from amph_sim.hand_model import FINGER_RADIUS, ROTATION_JOINT, TENDON_JOINTS
 
 IN_LB = 0.112985              # N m per inch-pound
 
@@ -171,6 +171,17 @@ class Tendon:
         return tension, [s.rest_angle + r * tension / s.stiffness for r in arms]
 
 
+#: Each finger's cord moment arms and spool radius relative to finger_tendon's (the index's):
+#: a cord runs along the finger's palmar side, so its distance from the joint axes scales
+#: with the finger's thickness (hand_model.FINGER_RADIUS; ring 0.947, little 0.842). The
+#: spool scales alike, so a motor angle still flexes the free finger as far (nearly: the
+#: cord is a little softer in joint terms, k a^2) and the stall grip torque (arm x stall
+#: torque / spool) is unchanged. It also brings the little finger's fastest cord mode under
+#: the explicit limit at 240 Hz (bench_sim.py --cord-modes).
+ARM_SCALE = {f'{f}_flex': FINGER_RADIUS[f] / FINGER_RADIUS['index']
+             for f in ('index', 'middle', 'ring', 'little')}
+
+
 @dataclass
 class HandParams:
     """Everything the hand model needs; defaults are the documented values above."""
@@ -187,6 +198,20 @@ class HandParams:
     #: -clip(this x joint speed, +-spring.friction) on every joint (explicit; for a World
     #: with hinge_friction=False, whose velocity motors then solve no friction). 0: off.
     explicit_friction_damping: float = 0.0
+    #: {motor: factor} on finger_tendon's moment arms and spool radius (ARM_SCALE; {}: every
+    #: finger as finger_tendon, the model before).
+    arm_scale: dict = field(default_factory=lambda: dict(ARM_SCALE))
+
+    def tendon_params(self, motor):
+        """Return the TendonParams of tendon `motor` (thumb_tendon, or finger_tendon scaled)."""
+        if motor == 'thumb_flex':
+            return self.thumb_tendon
+        a = self.arm_scale.get(motor, 1.0)
+        if a == 1.0:
+            return self.finger_tendon
+        t = self.finger_tendon
+        return replace(t, moment_arms=tuple(a * r for r in t.moment_arms),
+                       spool_radius=a * t.spool_radius)
 
 
 class TendonHand:
@@ -207,8 +232,7 @@ class TendonHand:
         self.motors = {m: GearMotor(p.motor) for m in MOTOR_NAMES}
         self.encoders = {m: Encoder(p.motor.encoder_counts_per_rev) for m in MOTOR_NAMES}
         self.pids = {m: PID(**p.pid) for m in MOTOR_NAMES}
-        self.tendons = {m: Tendon(p.thumb_tendon if m == 'thumb_flex' else p.finger_tendon,
-                                  p.spring) for m in TENDON_JOINTS}
+        self.tendons = {m: Tendon(p.tendon_params(m), p.spring) for m in TENDON_JOINTS}
         self.setpoints = {m: 0.0 for m in MOTOR_NAMES}
         self.duty = {m: 0.0 for m in MOTOR_NAMES}
         self.tension = {m: 0.0 for m in TENDON_JOINTS}

@@ -68,6 +68,18 @@ HAND_COLLISION_GROUP = 4
 #: 40, no block better, and the fingers touched the stand 3-30 times less (mug routine,
 #: seeds 0-2; not understood): False.
 LEAN_BROADPHASE = False
+#: Bullet's split impulse (its default, on: a deep contact is pushed apart by a
+#: position-only correction, which adds no velocity). Bullet's multibody solver takes no
+#: such correction for a joint limit: a hinge more than 0.04 rad past its stop (a light
+#: phalanx at a cord's pull) stays there, only kept from going further (resting distal
+#: joints 0.07-0.13 rad hyperextended, a little finger 0.5 rad). False: every row, limits
+#: and contacts, corrects its penetration by the error reduction (erp 0.2 a step) in the
+#: velocity solve, so the hinges come back within their limits (test_hinge_limits); the cost
+#: is the gelatin box's lateral grasp, whose contacts are then pushed apart by velocity
+#: (11/20 held on trial seeds 20-39 against 18/20 with split impulse, the rest of this hand
+#: the same). A velocity motor pushing hinges back under split impulse was tried and left
+#: them 0.06-0.12 rad past their stops.
+SPLIT_IMPULSE = False
 #: The most force (N) the base's constraint or each slide's motor applies.
 BASE_FORCE = 2000.0
 #: The slides' position gain: each step a slide's motor sets its speed to BASE_GAIN x the
@@ -123,22 +135,27 @@ def mounted_hand_urdf_path(hand_path):
     return _write_if_changed(os.path.join(objects.cache_dir(), f'{name}_mounted.urdf'), text)
 
 
-def hand_urdf_path(implicit_cylinders=False, inertia_scale=None):
+def hand_urdf_path(implicit_cylinders=False, inertia_scale=None, tip_mass=None):
     """Return the hand's URDF: the repository's urdf/amph_hand.urdf, else a generated copy.
 
     implicit_cylinders: a generated copy (in the cache) whose collision cylinders are
     hand_model.URDF_MARGIN wider and longer, for URDF_USE_IMPLICIT_CYLINDER (see World).
     inertia_scale: a generated copy with these phalanx inertia factors ({finger: factor},
     hand_model.generate_urdf) instead of hand_model.INERTIA_SCALE.
+    tip_mass: a generated copy with (True) or without (False) the fingertips' mass instead
+    of hand_model.TIP_MASS.
     """
-    if implicit_cylinders or inertia_scale is not None:
+    if implicit_cylinders or inertia_scale is not None or tip_mass is not None:
         pad = hand_model.URDF_MARGIN if implicit_cylinders else 0.0
-        text = hand_model.generate_urdf(cylinder_pad=pad, inertia_scale=inertia_scale)
+        text = hand_model.generate_urdf(cylinder_pad=pad, inertia_scale=inertia_scale,
+                                        tip_mass=tip_mass)
         name = 'amph_hand'
         if implicit_cylinders:
             name += '_implicit_cylinders'
         if inertia_scale is not None:
             name += '_inertia_' + '_'.join(f'{k}{v:g}' for k, v in sorted(inertia_scale.items()))
+        tips = hand_model.TIP_MASS if tip_mass is None else tip_mass
+        name += '_tips' if tips else '_no_tips'
         return _write_if_changed(os.path.join(objects.cache_dir(), name + '.urdf'), text)
     here = os.path.dirname(os.path.realpath(__file__))
     for up in (2, 3):
@@ -201,7 +218,8 @@ class World:
                  solver_iterations=50, hinge_friction=True, solver_residual=SOLVER_RESIDUAL,
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
                  implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None,
-                 base=HAND_BASE, inertia_scale=None, lean_broadphase=LEAN_BROADPHASE):
+                 base=HAND_BASE, inertia_scale=None, lean_broadphase=LEAN_BROADPHASE,
+                 split_impulse=SPLIT_IMPULSE, tip_mass=None):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -237,6 +255,11 @@ class World:
         links make no pairs among themselves in the broadphase (HAND_COLLISION_GROUP);
         False (LEAN_BROADPHASE, the default), an infinite plane and pybullet's default
         group. The same kinds of contact either way, visited in another order.
+        split_impulse: Bullet's split impulse (SPLIT_IMPULSE); False lets the joint limits
+        push a hinge that went past its stop back.
+        tip_mass: the fingertips' mass (None: hand_model.TIP_MASS, the committed URDF's).
+        The hand before this round: World(inertia_scale={}, tip_mass=False,
+        split_impulse=True, hand_params=HandParams(arm_scale={})).
         """
         if base not in ('mount', 'floating'):
             raise ValueError(f"base must be 'mount' or 'floating', not {base!r}")
@@ -250,7 +273,9 @@ class World:
         pb.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations),
                                      solverResidualThreshold=float(solver_residual),
                                      contactBreakingThreshold=float(contact_threshold),
+                                     useSplitImpulse=int(bool(split_impulse)),
                                      physicsClientId=c)
+        self.split_impulse = bool(split_impulse)
         self.rolling_friction = float(rolling_friction)
         self.spinning_friction = None if spinning_friction is None else float(spinning_friction)
         self.lean_broadphase = bool(lean_broadphase)
@@ -280,7 +305,7 @@ class World:
         flags = pb.URDF_USE_INERTIA_FROM_FILE
         if implicit_cylinders:
             flags |= pb.URDF_USE_IMPLICIT_CYLINDER
-        self.hand_urdf = hand_urdf_path(implicit_cylinders, inertia_scale)
+        self.hand_urdf = hand_urdf_path(implicit_cylinders, inertia_scale, tip_mass)
         if base == 'mount':
             self.hand_urdf = mounted_hand_urdf_path(self.hand_urdf)
             self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, useFixedBase=True,
@@ -317,8 +342,9 @@ class World:
         # The hinges' Coulomb friction, solved implicitly by the velocity motors (stable at
         # any timestep); the tendon torques are added on top each step. These implicit
         # motors also damp the cords: with the phalanges' inertia a cord's fastest mode has
-        # omega * dt 1.6-2.5 at 240 Hz (the little finger's above 2, where an explicit
-        # spring diverges), so an explicit friction torque instead of them drops grasps.
+        # omega * dt 0.7-1.7 at 240 Hz (explicit springs diverge above 2; the little
+        # finger's was 2.5 before the fingertips had mass), and an explicit friction torque
+        # instead of them dropped grasps.
         self.hinge_friction = bool(hinge_friction)
         friction = self.model.params.spring.friction if hinge_friction else 0.0
         pb.setJointMotorControlArray(self.hand, self._indices, pb.VELOCITY_CONTROL,

@@ -1,5 +1,6 @@
 """The hand's URDF: valid (check_urdf), up to date, loads in PyBullet, physical numbers."""
 
+import math
 import os
 import subprocess
 
@@ -55,3 +56,21 @@ def test_proportions_follow_buchholz():
     lengths = hand_model.finger_lengths('middle')
     assert lengths[1:] == pytest.approx((0.0505, 0.0323, 0.0205), abs=2e-4)
     assert sum(lengths) == pytest.approx(0.19, abs=0.005)     # wrist crease to fingertip
+
+
+def test_a_fingertip_adds_its_rounded_ends_mass():
+    radius, length = 0.008, hand_model.finger_lengths('little')[3]
+    mass, ixx, _, izz = hand_model.cylinder_inertia(radius, length)
+    total, com, jxx, jyy, jzz = hand_model._with_tip(mass, length, ixx, izz, radius)
+    cap = hand_model.DENSITY * 2 / 3 * math.pi * radius ** 3        # a hemisphere
+    assert total == pytest.approx(mass + cap)
+    assert length / 2 < com[2] < length and com[:2] == (0.0, 0.0)
+    assert jxx == jyy and jzz > izz
+    # About the DIP joint (the link's origin) the distal phalanx's inertia about doubles.
+    before = ixx + mass * (length / 2) ** 2
+    after = jxx + total * com[2] ** 2
+    assert 1.8 < after / before < 2.6
+    # Only tips get it, and the committed URDF has it (hand_model.TIP_MASS).
+    assert hand_model.TIP_MASS
+    assert '0.00574798' in hand_model.generate_urdf(tip_mass=False)
+    assert '0.00574798' not in hand_model.generate_urdf()

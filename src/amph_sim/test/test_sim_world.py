@@ -34,8 +34,11 @@ def test_free_finger_settles_at_static_equilibrium(world):
 def test_opening_releases_the_finger(world):
     world.set_setpoints({'index_flex': 0.0})
     world.step(480)
-    assert world.read_joints()['index_mcp'] < 0.05
-    assert world.model.tension['index_flex'] < 0.05
+    angles = world.read_joints()
+    assert all(abs(angles[f'index_{j}']) < 0.05 for j in ('mcp', 'pip', 'dip'))
+    # Slack but for the pull of joints resting just past their soft extension stops (the
+    # DIP 0.02 rad: 0.3 N); the flexed finger pulled 2.9 N.
+    assert world.model.tension['index_flex'] < 0.5
 
 
 def test_unknown_object_lists_valid_names(world):

@@ -150,3 +150,27 @@ def test_list_and_dict_steps_agree():
                               [speeds[n] for n in ALL_JOINTS], 1 / 240)
         assert [torques[n] for n in ALL_JOINTS] == pytest.approx(listed)
     assert torques['index_mcp'] > 0.0                   # the cord is taut by now
+
+
+def test_each_fingers_cord_scales_with_its_thickness_and_keeps_its_grip():
+    from amph_sim.tendon import ARM_SCALE, HandParams
+    params = HandParams()
+    index, little = params.tendon_params('index_flex'), params.tendon_params('little_flex')
+    assert ARM_SCALE['little_flex'] == pytest.approx(0.008 / 0.0095)
+    assert little.moment_arms == pytest.approx(
+        tuple(ARM_SCALE['little_flex'] * r for r in index.moment_arms))
+    # The stall torque at the spool pulls the same torque at every joint (arm / spool).
+    stall = params.motor.stall_torque
+    for r_little, r_index in zip(little.moment_arms, index.moment_arms):
+        assert r_little * stall / little.spool_radius == pytest.approx(
+            r_index * stall / index.spool_radius)
+    # A free finger flexes nearly as far at the same motor angle (the cord 0.71x as stiff in
+    # joint terms against the same springs), within 0.05 rad at 3 rad of motor.
+    _, q_index = Tendon(index, params.spring).static_equilibrium(3.0)
+    _, q_little = Tendon(little, params.spring).static_equilibrium(3.0)
+    assert q_little == pytest.approx(q_index, abs=0.05)
+    assert all(b < a for a, b in zip(q_index, q_little))
+    # The model before: every finger on the index's cord.
+    old = HandParams(arm_scale={})
+    assert old.tendon_params('little_flex') is old.finger_tendon
+    assert params.tendon_params('thumb_flex') is params.thumb_tendon
