@@ -416,13 +416,28 @@ def plot_errors(curve, images, metas, path, cols=6):
         meta = metas[i]
         ax.imshow(images[i])
         dist = meta.get('distance_m')
+        stand = meta.get('stand_width_m')
         said = '; '.join(f'{when}: {GRASPS[w["taken_for"]]} {w["p_taken"]:.2f}'
                          for when, w in entries)
         ax.set_title(f'{meta.get("object", "?")[4:]} #{meta.get("index", "?")}'
-                     + (f' {100 * dist:.0f} cm' if dist else '') + f'\n{said}', fontsize=6.5)
+                     + (f' {100 * dist:.0f} cm' if dist else '')
+                     + (f' st {100 * stand:.1f}' if stand else '') + f'\n{said}', fontsize=6.5)
     fig.suptitle('held-out images taken for the wrong grasp (default model)', fontsize=9)
-    save_figure(fig, path, dpi=100)
+    save_figure(fig, path, dpi=80)
+    shrink_png(path)
     return len(wrong)
+
+
+def shrink_png(path, limit=400_000):
+    """Rewrite a PNG as 128 palette colours, optimised, scaled down until under `limit` bytes."""
+    from PIL import Image
+    image = Image.open(path).convert('RGB')
+    while True:
+        image.quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
+        if os.path.getsize(path) <= limit or min(image.size) < 200:
+            return os.path.getsize(path)
+        image = image.resize((int(image.width * 0.85), int(image.height * 0.85)),
+                             Image.Resampling.LANCZOS)
 
 
 def main(argv=None):
