@@ -17,6 +17,8 @@ grounding) and speech decoding.
                                                            # beside the same run unadapted
     python bench/bench_language.py --set tuning --kws-sweep   # + what confirming the keyword
                                   # (spotter thresholds, longer minimum keyword) would leave
+    python bench/bench_language.py --set tuning --recognizer '{"verify_threshold": null}' \
+        --verify-sweep            # + what utterance verification at each threshold would leave
 
 Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
 CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
@@ -34,7 +36,8 @@ import numpy as np
 from amph_language.dcg import load_corpus
 from amph_language.nlu import Understander
 from amph_language.parser import normalise
-from amph_language.speech import add_noise, KWS_THRESHOLDS, SpeechRecognizer, VOICE_HEADS
+from amph_language.speech import (add_noise, KWS_THRESHOLDS, SpeechRecognizer,
+                                  VERIFY_THRESHOLDS, VOICE_HEADS)
 from amph_language.synth import synthesise as _synthesise
 from benchlib import machine, save_figure, write_json
 
@@ -229,7 +232,19 @@ def second_opinion(rec, second, nlu, audio, got):
     return {'understood': got2, 'heard': heard.heard, 'decode_s': time.perf_counter() - t0}
 
 
-def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=False):
+def verify_score(rec, heard, sweep):
+    """The utterance-verification score of an accepted (or verification-refused) command.
+
+    As the recogniser computed it; with `sweep` also for commands it acted on unverified
+    (SpeechRecognizer.verification_score on its last decode, outside the timed decode).
+    """
+    if heard.verify is not None or not sweep or not heard.accepted:
+        return heard.verify
+    return rec.verification_score(text=heard.heard)
+
+
+def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=False,
+                  vsweep=False):
     voice, speed, noise = cond
     audio = synthesise('hand, ' + sentence, voice, speed)
     if noise:
@@ -241,14 +256,16 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=F
                'text': heard.text, 'audio_s': heard.audio_s, 'decode_s': heard.decode_s,
                'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason,
                'rival': heard.rival, 'rival_value': heard.rival_value,
-               'keyword_s': rec.keyword_seconds() if heard.keyword else None, 'kws': None}
+               'keyword_s': rec.keyword_seconds() if heard.keyword else None, 'kws': None,
+               'verify': verify_score(rec, heard, vsweep)}
     if heard.accepted and sweep:
         outcome['kws'] = kws_levels(rec, audio, heard)
     if not heard.accepted:
         outcome['result'] = 'fail_speech'
         outcome['wrong_action'] = False
         outcome['kind'] = miss_kind(heard.reason)
-        for key, prefix in (('unaligned', 'not aligned'), ('low_confidence', 'low confidence')):
+        for key, prefix in (('unaligned', 'not aligned'), ('low_confidence', 'low confidence'),
+                            ('unverified', 'not verified')):
             outcome[key] = unaligned_command(rec, nlu, heard, prefix)
             if outcome[key] is not None:
                 outcome[key] = 'right' if tuple(outcome[key]) == expected else 'wrong'
@@ -284,6 +301,8 @@ def miss_kind(reason):
         return 'not aligned'
     if reason.startswith('low confidence'):
         return 'low confidence'
+    if reason.startswith('not verified'):
+        return 'not verified'
     if reason.startswith('no keyword'):
         return 'no keyword'
     if reason.startswith('incomplete'):
@@ -311,10 +330,11 @@ def diagnosis(rows):
             {k: 100.0 * ok / n for k, (ok, n) in per_cond.items()}}
 
 
-def table(rec, nlu, sentences, conditions, label, second=None, sweep=False):
+def table(rec, nlu, sentences, conditions, label, second=None, sweep=False, vsweep=False):
     rows = []
     for k, (sentence, expected) in enumerate(sentences):
-        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i, second, sweep)
+        outs = [run_utterance(rec, nlu, sentence, expected, c, 1000 * k + i, second, sweep,
+                              vsweep)
                 for i, c in enumerate(conditions)]
         n = len(outs)
         text = nlu.understand(sentence)
@@ -429,7 +449,7 @@ def plot(data, path):
 
 
 def out_of_grammar(rec, nlu, conditions, second=None, phrases=None, seed=50000,
-                   sweep=False):
+                   sweep=False, vsweep=False):
     """Decode OUT_OF_GRAMMAR (or `phrases`) in every condition (no action ever); one dict each.
 
     sweep: also record which KWS_THRESHOLDS the keyword spotter fires at (see kws_levels).
@@ -455,6 +475,8 @@ def out_of_grammar(rec, nlu, conditions, second=None, phrases=None, seed=50000,
                         'reason': heard.reason, 'audio_s': heard.audio_s, 'decode_cpu_s': cpu,
                         'keyword_s': r_.keyword_seconds() if heard.keyword else None,
                         'kws': kws_levels(r_, audio, heard) if sweep and action else None,
+                        'verify': verify_score(r_, heard, vsweep and action is not None),
+                        'unverified': unaligned_command(r_, nlu, heard, 'not verified'),
                         'second': second_opinion(r_, second, nlu, audio, action)})
     return oog
 
@@ -469,7 +491,7 @@ def kws_levels(rec, audio, heard):
     return [th for th in KWS_THRESHOLDS if rec.keyword_fires(audio, threshold=th)]
 
 
-def script_reading(rec, nlu, conditions):
+def script_reading(rec, nlu, conditions, vsweep=False):
     """Decode the enrollment script (clean, each voice at its speed; other speech, no keyword).
 
     helper-28's finding (reading_actions): the shipped recogniser acts on some of these; with
@@ -487,7 +509,37 @@ def script_reading(rec, nlu, conditions):
             out.append({'spoken': sentence, 'voice': voice, 'speed': speed, 'noise': None,
                         'heard': heard.heard, 'action': action,
                         'keyword_s': r_.keyword_seconds() if heard.keyword else None,
-                        'kws': kws_levels(r_, audio, heard) if action else None})
+                        'kws': kws_levels(r_, audio, heard) if action else None,
+                        'verify': verify_score(r_, heard, vsweep and action is not None),
+                        'unverified': unaligned_command(r_, nlu, heard, 'not verified')})
+    return out
+
+
+def verify_trade(rows, oog, other, reading=(), thresholds=VERIFY_THRESHOLDS):
+    """What utterance verification at each threshold would leave (verify_threshold).
+
+    Counted, without retry, on what this run acted on (its commands' verification scores,
+    --verify-sweep): success per set, right commands lost, wrong ones left, out-of-grammar,
+    other-speech and enrollment-script actions left.
+    """
+    outs = [o for r in rows for o in r['utterances']]
+    out = []
+    for th in thresholds:
+        def keep(o):
+            return o.get('verify') is not None and o['verify'] >= th
+        row = {'verify_threshold': th}
+        for which in ('trained', 'untrained'):
+            sel = [o for r in rows if r['set'] == which for o in r['utterances']]
+            row[f'{which}_success_pct'] = 100.0 * sum(
+                o['kind'] == 'success' and keep(o) for o in sel) / len(sel)
+        row['right_lost'] = sum(o['kind'] == 'success' and not keep(o) for o in outs)
+        row['wrong_left'] = sum(o['kind'] == 'wrong action' and keep(o) for o in outs)
+        row['oog_speech_actions'] = sum(1 for o in oog if o['action'] and keep(o))
+        row['other_speech_actions'] = sum(1 for o in other if o['action'] and keep(o))
+        row['other_speech_actions_clean'] = sum(1 for o in other if o['action'] and keep(o)
+                                                and not o['noise'])
+        row['reading_actions'] = sum(1 for o in reading if o['action'] and keep(o))
+        out.append(row)
     return out
 
 
@@ -574,6 +626,12 @@ def main(argv=None):
                          'confirming the keyword at each would leave (also for a longer '
                          'min_keyword_s); costs decoding time, so speed figures of such a run '
                          'exclude it')
+    ap.add_argument('--verify-sweep', action='store_true',
+                    help='for every command acted on, also compute its utterance-verification '
+                         'score (SpeechRecognizer.verification_score; outside the timed '
+                         'decode) and print what verify_threshold at each of '
+                         'speech.VERIFY_THRESHOLDS would leave; decodes the enrollment script '
+                         'too. Run it with --recognizer \'{"verify_threshold": null}\'')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -638,10 +696,10 @@ def main(argv=None):
                 'per_condition_success_pct']
         print('\nwith enrollment (each voice decoded with its own transform)')
     print(f'\n{header}')
-    sweep = args.kws_sweep
-    rows = table(under, nlu, TRAINED, conditions, 'trained', second, sweep)
+    sweep, vsweep = args.kws_sweep, args.verify_sweep
+    rows = table(under, nlu, TRAINED, conditions, 'trained', second, sweep, vsweep)
     print('-' * 80)
-    rows += table(under, nlu, UNTRAINED, conditions, 'untrained', second, sweep)
+    rows += table(under, nlu, UNTRAINED, conditions, 'untrained', second, sweep, vsweep)
 
     print('-' * 80)
     diag = diagnosis(rows)
@@ -650,9 +708,9 @@ def main(argv=None):
         vals = [r[key] for r in rows if r['set'] == which]
         return sum(vals) / len(vals)
 
-    oog = out_of_grammar(under, nlu, conditions, second, sweep=sweep)
+    oog = out_of_grammar(under, nlu, conditions, second, sweep=sweep, vsweep=vsweep)
     oog_actions = [o for o in oog if o['action']]
-    other = out_of_grammar(under, nlu, conditions, None, OTHER_SPEECH, 70000, sweep)
+    other = out_of_grammar(under, nlu, conditions, None, OTHER_SPEECH, 70000, sweep, vsweep)
     other_actions = [o for o in other if o['action']]
     oog_text = [nlu.understand(t) for t in OOG_TEXT]
     oog_text_actions = [r.text[:40] for r in oog_text if r.action is not None]
@@ -703,6 +761,14 @@ def main(argv=None):
                                              for o in r['utterances']),
         'low_confidence_oog_actions': sum(o['low_confidence'] is not None for o in oog),
         'max_rival': rec.max_rival, 'rival_retry': rec.rival_retry,
+        # what utterance verification (verify_threshold) turned away, same utterances
+        'verify_threshold': rec.verify_threshold, 'verify_ds': rec.verify_ds,
+        'unverified_right_commands': sum(o.get('unverified') == 'right' for r in rows
+                                         for o in r['utterances']),
+        'unverified_wrong_commands': sum(o.get('unverified') == 'wrong' for r in rows
+                                         for o in r['utterances']),
+        'unverified_oog_actions': sum(o['unverified'] is not None for o in oog),
+        'unverified_other_speech_actions': sum(o['unverified'] is not None for o in other),
     }
     trade = rival_trade(rows, oog)
     print('-' * 80)
@@ -727,8 +793,8 @@ def main(argv=None):
     for o in other_actions:
         print(f"   other speech {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
               f"{o['heard']!r} -> {o['action']}")
-    script = script_reading(under, nlu, conditions) if sweep else []
-    if sweep:
+    script = script_reading(under, nlu, conditions, vsweep) if sweep or vsweep else []
+    if sweep or vsweep:
         print(f"the enrollment script read as commands (clean, no keyword): "
               f"{sum(1 for o in script if o['action'])} of {len(script)} acted")
     kws = kws_trade(rows, oog, other, script) if sweep else None
@@ -742,6 +808,21 @@ def main(argv=None):
                       f"{t['right_lost']}, wrong left {t['wrong_left']}, out-of-grammar "
                       f"{t['oog_speech_actions']}, other speech {t['other_speech_actions']}, "
                       f"enrollment script {t['reading_actions']}")
+    vtrade = verify_trade(rows, oog, other, script) if vsweep else None
+    if vtrade is not None:
+        print('verifying, without retry, what this run acted on (verification score >= t):')
+        for t in vtrade:
+            print(f"   verify_threshold {t['verify_threshold']:<5g}: trained "
+                  f"{t['trained_success_pct']:5.1f}%, untrained {t['untrained_success_pct']:5.1f}"
+                  f"%, right lost {t['right_lost']}, wrong left {t['wrong_left']}, "
+                  f"out-of-grammar {t['oog_speech_actions']}, other speech "
+                  f"{t['other_speech_actions']} ({t['other_speech_actions_clean']} clean), "
+                  f"enrollment script {t['reading_actions']}")
+    print(f"utterance verification (verify_threshold {rec.verify_threshold}) turned away: "
+          f"{summary['unverified_right_commands']} right and "
+          f"{summary['unverified_wrong_commands']} wrong in-grammar commands, "
+          f"{summary['unverified_oog_actions']} out-of-grammar and "
+          f"{summary['unverified_other_speech_actions']} other-speech actions")
     print(f"alignment check turned away: {summary['unaligned_right_commands']} right and "
           f"{summary['unaligned_wrong_commands']} wrong in-grammar commands, "
           f"{summary['unaligned_oog_actions']} out-of-grammar actions")
@@ -794,7 +875,7 @@ def main(argv=None):
            'enrollment': enrollment, 'baseline': baseline,
            'reading_actions': reading,
            'enroll_options': json.loads(args.enroll) if args.enroll else None,
-           'kws_trade': kws, 'other_speech_actions': other_actions,
+           'kws_trade': kws, 'verify_trade': vtrade, 'other_speech_actions': other_actions,
            'script_reading': script,
            'sentences': rows, 'out_of_grammar_speech': oog, 'other_speech': other,
            'out_of_grammar_text_actions': oog_text_actions}

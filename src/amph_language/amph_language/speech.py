@@ -25,11 +25,16 @@ disjoint from the benchmark's held-out ones (bench/bench_language.py --set tunin
 A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
 rival in the decode's word lattice (another command word at the same time, of posterior
 >= MAX_RIVAL) is not acted on: it is decoded again like a partial path, and turned away
-("low confidence") if the rival stays. Streams are cut into utterances by Endpointer, whose
+("low confidence") if the rival stays. A command about to be acted on is verified last
+(VERIFY_THRESHOLD): its words' forced-alignment score over the utterance, per frame, against
+an unconstrained phone loop's (pocketsphinx's allphone search) on the same audio; ordinary
+speech that the grammar search forced onto a command, a spoken "hand" in it too, fits its
+words worse than it fits a phone loop. Streams are cut into utterances by Endpointer, whose
 speech gate adapts to the background noise level. No network, no downloads.
 """
 
 from dataclasses import dataclass
+import math
 import os
 import re
 import tempfile
@@ -81,6 +86,17 @@ MAX_RIVAL = 0.15
 KWS_MARGIN_S = 0.2
 KWS_THRESHOLD = 1e-35
 KWS_THRESHOLDS = (1e-40, 1e-35, 1e-30, 1e-25, 1e-20)
+
+#: Utterance verification (SpeechRecognizer verify_threshold): a command is acted on only
+#: when its words' forced alignment scores at least this much per 10 ms frame above the
+#: phone loop's decode of the same audio (see verification_score; None = no check), chosen
+#: on the tuning voices among VERIFY_THRESHOLDS (bench_language.py --set tuning
+#: --verify-sweep). VERIFY_DS: the phone loop scores every VERIFY_DS-th frame's senones
+#: (pocketsphinx ds): a coarser loop, 3x cheaper, separated commands from other speech as
+#: well as the full one there (see the package README).
+VERIFY_THRESHOLD = 1.5
+VERIFY_DS = 3
+VERIFY_THRESHOLDS = (-2.0, 0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
 PRONUNCIATIONS = 'pronunciations.txt'
@@ -211,6 +227,7 @@ class SpeechResult:
     decode_s: float = 0.0
     rival: float = 0.0            # the largest lattice posterior of a rival deciding word
     rival_value: str = ''         # what that rival decides ('' when none)
+    verify: float = None          # the verification score (None: not computed)
 
     def to_dict(self):
         """Return the fields as a dict."""
@@ -277,7 +294,8 @@ class SpeechRecognizer:
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
                  heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
                  mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
-                 kws_margin_s=KWS_MARGIN_S, **options):
+                 kws_margin_s=KWS_MARGIN_S, verify_threshold=VERIFY_THRESHOLD,
+                 verify_ds=VERIFY_DS, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -334,6 +352,16 @@ class SpeechRecognizer:
         onto the start of any speech. None = no such check. KWS_THRESHOLD (1e-35) was
         chosen on the tuning voices among KWS_THRESHOLDS (bench_language.py --set tuning
         --kws-sweep): no right command lost there, 1e-30 lost 17; see the package README.
+        verify_threshold: the last check of a command about to be acted on (utterance
+        verification): the forced alignment of the path's words to the whole utterance (the
+        alignment check's decode) is scored against pocketsphinx's phone loop (allphone
+        search, context-independent phones, uniform phone probabilities, every verify_ds-th
+        frame's senones scored) on the same audio; the difference of their log path scores
+        per 10 ms frame (pocketsphinx's log units, see verification_score) must be at least
+        verify_threshold, else nothing is acted on (reason "not verified"; no retry).
+        Ordinary speech the grammar search forced onto a command scores low, with a spoken
+        "hand" in it too. None = no such check. VERIFY_THRESHOLD was chosen on the tuning
+        voices (bench_language.py --set tuning --verify-sweep); see the package README.
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -359,6 +387,8 @@ class SpeechRecognizer:
                               garbage=self.garbage, bare=bare, heads=heads)
         self.last_seg = []
         self.last_cmn = None
+        self._last_text = ''
+
         self.extra_prons = None
         if pronunciations:
             from amph_language.grammar import data_path
@@ -382,6 +412,18 @@ class SpeechRecognizer:
         self.aligner = (self._make_decoder(hmm, words, full_dict, search=False,
                                            adapted=self.mllr_check)
                         if check_alignment else None)
+        self.verify_threshold = None if verify_threshold is None else float(verify_threshold)
+        if self.verify_threshold is not None and not math.isfinite(self.verify_threshold):
+            raise ValueError(f'verify_threshold must be a finite number or None, not '
+                             f'{verify_threshold}')
+        self.verify_ds = int(verify_ds)
+        self._verify_words = words
+        self._phone_loop = None
+        self._verify_aligner = self.aligner
+        self.last_align_score = None    # log score of the last alignment check's path
+        self._last_heard = None         # the (dithered) audio of the last decode
+        if self.verify_threshold is not None:
+            self.phone_loop()           # built now: bad options fail here
         self.rival_aligner = (self._make_decoder(hmm, words, full_dict, search=False,
                                                  adapted=self.mllr_check, compallsen=True)
                               if rival_align else None)
@@ -422,6 +464,73 @@ class SpeechRecognizer:
                 hmm, set(self.keyword.split()), full_dict, search=False,
                 keyphrase=self.keyword, kws_threshold=threshold)
         return self._spotters[threshold]
+
+    def phone_loop(self):
+        """Return the verification's phone-loop decoder (allphone search; built once)."""
+        if self._phone_loop is None:
+            hmm, full_dict = self._hmm_dict
+            d = self._make_decoder(hmm, set(self.keyword.split()) or {'a'}, full_dict,
+                                   search=False, ds=self.verify_ds)
+            d.add_allphone_file('phones', None)
+            d.activate_search('phones')
+            self._phone_loop = d
+        return self._phone_loop
+
+    @staticmethod
+    def _log_score(hyp):
+        """Return a hypothesis' path score in pocketsphinx's log units (base 1.0001)."""
+        if hyp is None or not hyp.score > 0:
+            return None
+        return math.log(hyp.score) / math.log(1.0001)
+
+    def verification_score(self, audio=None, text=None):
+        """Return the path's words' score per 10 ms frame against the phone loop's, or None.
+
+        (log score of `text` force-aligned to `audio` - log score of the phone loop's best
+        path on `audio`) / frames, both with the cepstral mean the search ended with; None
+        when the words do not align. Defaults: the last decode's audio (as dithered for the
+        search) and, when the alignment check just aligned this text, its score (no second
+        alignment). Both scores are relative to each frame's best active senone, as
+        pocketsphinx normalises them: a command's words lose little against the loop,
+        other speech forced onto them loses much more (bench_language.py --verify-sweep).
+        """
+        text = self._last_text if text is None else text
+        own = None
+        if audio is None:
+            audio = self._last_heard
+            if audio is None or not text:
+                return None
+            if text == self._last_text:
+                own = self.last_align_score     # the alignment check's own decode
+        audio = np.ascontiguousarray(audio, dtype=np.int16)
+        if own is None:
+            if self._verify_aligner is None:
+                hmm, full_dict = self._hmm_dict
+                self._verify_aligner = self._make_decoder(
+                    hmm, self._verify_words, full_dict, search=False, adapted=self.mllr_check)
+            own = self._log_score(self._force_align(self._verify_aligner, audio, text))
+        if own is None:
+            return None
+        d = self.phone_loop()
+        if self.last_cmn:
+            d.set_cmn(self.last_cmn)
+        d.start_utt()
+        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        loop = self._log_score(d.hyp())
+        if loop is None:
+            return None
+        return (own - loop) / max(1.0, audio.size / (RATE / 100.0))
+
+    def _verify(self, result):
+        """Turn the command away when its verification score is below verify_threshold."""
+        result.verify = self.verification_score(text=result.heard)
+        if result.verify is not None and result.verify >= self.verify_threshold:
+            return
+        result.accepted, result.text = False, ''
+        score = 'no alignment' if result.verify is None else f'{result.verify:.2f}'
+        result.reason = (f'not verified: {result.heard!r} scores {score} per frame against '
+                         f'the phone loop (< {self.verify_threshold:g})')
 
     def keyword_end(self):
         """Return the last frame of the keyword in the last decode's path, else None."""
@@ -498,6 +607,7 @@ class SpeechRecognizer:
         for i, (dither, decoder) in enumerate([(self.dither, self.decoder)] + self.retry):
             result = SpeechResult(audio_s=audio.size / RATE)
             heard = self._dithered(audio, dither)
+            self._last_heard, self.last_align_score = heard, None
             self._decoded = None
             self._interpret(self._decode(heard, decoder), result, at)
             self._confirm_keyword(audio, result)
@@ -510,10 +620,13 @@ class SpeechRecognizer:
                     heard, result.heard):
                 result.accepted, result.text = False, ''
                 result.reason = f'not aligned: {result.heard!r} does not fit the audio'
+            if result.accepted and self.verify_threshold is not None:
+                self._verify(result)
             result.decode_s = time.perf_counter() - t0
             if (result.accepted or (not result.heard and i >= self.retry_empty)
                     or result.reason.startswith('keyword')
                     or result.reason.startswith('not aligned')
+                    or result.reason.startswith('not verified')
                     or (result.reason.startswith('low confidence') and not self.rival_retry)
                     or (self.keyword and not result.keyword and result.heard)):
                 break
@@ -649,7 +762,10 @@ class SpeechRecognizer:
         compared: each frame's scores are normalised by its best active senone, so they
         differ between texts.
         """
-        return self._force_align(self.aligner, audio, text) is not None
+        hyp = self._force_align(self.aligner, audio, text)
+        self._last_text = text
+        self.last_align_score = self._log_score(hyp)
+        return hyp is not None
 
     def _force_align(self, d, audio, text):
         """Force-align `text` to `audio` with aligner `d`; the hypothesis, or None if no fit."""

@@ -20,7 +20,7 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import Int16MultiArray, String
 
 from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_RIVAL, RATE,
-                                  SpeechRecognizer)
+                                  SpeechRecognizer, VERIFY_THRESHOLD)
 
 
 class SpeechNode(Node):
@@ -49,6 +49,14 @@ class SpeechNode(Node):
             description='confirm the keyword with pocketsphinx\'s keyphrase search at this '
                         'threshold (e.g. 1e-30) on the keyword\'s audio before a command is '
                         'published (logged as "keyword not confirmed"); <= 0 = no such check'))
+        self.declare_parameter('verify', VERIFY_THRESHOLD is not None, d(
+            description='utterance verification: publish a command only when its words, '
+                        'force-aligned to the utterance, score at least verify_threshold per '
+                        'frame against a phone loop on the same audio (logged as "not '
+                        'verified"); false = no such check'))
+        self.declare_parameter('verify_threshold', float(VERIFY_THRESHOLD or 0.0), d(
+            description='the verification score (log units per 10 ms frame, command words '
+                        'against the phone loop) a command needs when verify is true'))
         self.declare_parameter('mllr', '', d(
             description='the wearer\'s speaker transform (sphinx MLLR file written by '
                         '`ros2 run amph_language enroll`); empty = none. A missing or '
@@ -59,7 +67,8 @@ class SpeechNode(Node):
                              f'not {self.source!r}')
         options = dict(keyword=self.get_parameter('keyword').value,
                        max_rival=self._check_threshold('max_rival'),
-                       kws_threshold=self._check_threshold('kws_threshold'))
+                       kws_threshold=self._check_threshold('kws_threshold'),
+                       verify_threshold=self._verify_threshold())
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''
         if mllr:
@@ -106,6 +115,18 @@ class SpeechNode(Node):
                              f'check off), not {value}')
         return value if value > 0 else None
 
+    def _verify_threshold(self):
+        """Return the verification threshold, None when parameter verify is false.
+
+        Any finite score is a threshold (it can be negative): NaN or infinity is refused in
+        one line, as for the other checks.
+        """
+        value = float(self.get_parameter('verify_threshold').value)
+        if not math.isfinite(value):
+            raise ValueError(f'parameter verify_threshold must be a finite number (verify:='
+                             f'false turns the check off), not {value}')
+        return value if self.get_parameter('verify').value else None
+
     def _open_microphone(self):
         try:
             import sounddevice
@@ -134,7 +155,7 @@ class SpeechNode(Node):
                 self.text_pub.publish(String(data=r.text))
                 self.get_logger().info(f'heard {r.text!r} ({r.decode_s * 1e3:.0f} ms for '
                                        f'{r.audio_s:.1f} s)')
-            elif r.reason.startswith('low confidence'):
+            elif r.reason.startswith(('low confidence', 'not verified')):
                 self.get_logger().info(f'not acted on {r.heard!r}: {r.reason}')
             elif r.heard or r.reason:
                 self.get_logger().debug(f'ignored {r.heard!r}: {r.reason}')

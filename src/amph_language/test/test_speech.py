@@ -7,7 +7,8 @@ import soundfile
 from amph_language.nlu import Understander
 from amph_language.speech import (AudioError, DECIDING, Endpointer, KWS_THRESHOLD, load_wav,
                                   MIN_KEYWORD_S, PRONUNCIATIONS, RATE, read_htk_lattice,
-                                  rivals, SpeechRecognizer, to_mono_16k, VOICE_HEADS)
+                                  rivals, SpeechRecognizer, to_mono_16k, VERIFY_THRESHOLD,
+                                  VOICE_HEADS)
 from amph_language.synth import synthesise
 
 
@@ -107,6 +108,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
         monkeypatch.setattr(rec, 'aligner', None)  # no alignment check of made-up paths
         monkeypatch.setattr(rec, 'min_keyword_s', 0.0)  # made-up paths have no segments
         monkeypatch.setattr(rec, 'kws_threshold', None)  # nor a keyword's audio
+        monkeypatch.setattr(rec, 'verify_threshold', None)  # nor words of the audio
         result = rec.recognize(audio)
         assert result.accepted is accepted, (heard, result)
         if not accepted:
@@ -224,6 +226,7 @@ def test_a_partial_path_ending_in_a_verb_is_not_acted_on(rec, monkeypatch):
     monkeypatch.setattr(rec, 'aligner', None)
     monkeypatch.setattr(rec, 'min_keyword_s', 0.0)
     monkeypatch.setattr(rec, 'kws_threshold', None)
+    monkeypatch.setattr(rec, 'verify_threshold', None)
     for heard, accepted in [('hand not fingers open', False), ('hand please release', False),
                             ('hand no stop', True), ('hand power down', True),
                             ('hand no open the hand', True)]:
@@ -406,9 +409,10 @@ def test_keyword_spotter_turns_ordinary_speech_away_and_passes_a_command():
     # sentence and the recogniser as it was (no spotter, min_keyword_s 0.2) acts on it (a
     # grasp); pocketsphinx's keyphrase search finds no 'hand' in that keyword's audio
     spoken = synthesise("The meeting was moved to three o'clock on Friday", 'en-us', 130)
-    plain = SpeechRecognizer(keyword='hand', kws_threshold=None, min_keyword_s=0.2)
+    plain = SpeechRecognizer(keyword='hand', kws_threshold=None, min_keyword_s=0.2,
+                             verify_threshold=None)
     assert plain.recognize(spoken).accepted
-    rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2)   # the default spotter
+    rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2, verify_threshold=None)
     assert rec.kws_threshold == KWS_THRESHOLD is not None
     result = rec.recognize(spoken)
     assert not result.accepted and not result.keyword
@@ -435,3 +439,44 @@ def test_keyword_spotter_also_guards_arming(monkeypatch):
     result = rec.recognize(audio, at=10.0)
     assert result.reason.startswith('keyword not confirmed'), result
     assert rec._armed_until is None
+
+
+def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, nlu):
+    # espeak-ng en-us 160, clean: the keyword is really there ("... a hand ..."), the spotter
+    # confirms it, and the grammar search forces the rest onto "release two grip fingers"
+    # (open): the recogniser without verification acts on it (as the shipped one did in the
+    # held-out bench); its words fit the audio far worse than a phone loop does
+    spoken = synthesise('Give me a hand with these heavy boxes please', 'en-us', 160)
+    plain = SpeechRecognizer(keyword='hand', verify_threshold=None)
+    heard = plain.recognize(spoken)
+    assert heard.accepted and heard.verify is None, heard
+    assert nlu.understand(heard.text).action is not None, heard
+    off_score = plain.verification_score(text=heard.heard)
+    assert off_score is not None and off_score < VERIFY_THRESHOLD
+    assert rec.verify_threshold == VERIFY_THRESHOLD is not None
+    result = rec.recognize(spoken)
+    assert not result.accepted and result.text == '', result
+    assert result.reason.startswith('not verified'), result
+    assert result.verify is not None and result.verify < VERIFY_THRESHOLD
+    for command, expected in (('hand, open hand', ('open', None)),
+                              ('hand, perform a pinch grasp', ('grasp', 'pinch'))):
+        result = rec.recognize(synthesise(command, 'en-us', 160))
+        assert result.accepted and result.verify >= VERIFY_THRESHOLD, result
+        r = nlu.understand(result.text)
+        assert (r.action, r.grasp) == expected, (result, r)
+
+
+def test_verification_runs_only_on_a_command_about_to_be_acted_on(rec, monkeypatch):
+    def refuse(*_args, **_kwargs):
+        raise AssertionError('verification of an utterance that would not act')
+
+    monkeypatch.setattr(rec, 'verification_score', refuse)
+    for spoken in ('what time is it', 'perform a spherical grasp'):   # no keyword
+        result = rec.recognize(synthesise(spoken, 'en-us', 160))
+        assert not result.accepted and result.verify is None, result
+
+
+def test_verification_refuses_a_threshold_that_is_not_a_number():
+    for bad in (float('nan'), float('inf')):
+        with pytest.raises(ValueError, match='verify_threshold'):
+            SpeechRecognizer(keyword='hand', verify_threshold=bad)

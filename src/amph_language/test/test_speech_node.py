@@ -132,7 +132,7 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
     context = Context()
     rclpy.init(context=context)
     try:
-        for name in ('max_rival', 'kws_threshold'):
+        for name in ('max_rival', 'kws_threshold', 'verify_threshold'):
             try:
                 node = SpeechNode(context=context, parameter_overrides=[
                     Parameter('source', value='topic'), Parameter(name, value=float('nan'))])
@@ -144,6 +144,15 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
         node = SpeechNode(context=context, parameter_overrides=[
             Parameter('source', value='topic'), Parameter('kws_threshold', value=0.0)])
         assert node.recognizer.kws_threshold is None      # <= 0 still turns it off
+        node.destroy_node()
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic'), Parameter('verify', value=False),
+            Parameter('verify_threshold', value=-3.0)])
+        assert node.recognizer.verify_threshold is None   # verify:=false turns it off
+        node.destroy_node()
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic'), Parameter('verify_threshold', value=-3.0)])
+        assert node.recognizer.verify_threshold == -3.0   # negative scores are thresholds
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
