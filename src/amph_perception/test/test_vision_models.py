@@ -114,3 +114,26 @@ def test_label_smoothing_bounds_the_confidence_on_the_training_set():
     sharp, smooth = confidence(0.0), confidence(0.3)
     assert sharp > 0.97
     assert smooth < 0.85  # smoothing 0.3 over six grasps: the optimum is 0.75
+
+
+def test_class_weights_option_weighs_grasps_or_examples():
+    # One full batch, learning rate 0: the logged loss is the loss of the initial network.
+    from amph_perception.vision.models import build_model
+    rng = np.random.default_rng(5)
+    x = rng.normal(0, 1, (12, 3, 60, 80)).astype(np.float32)
+    y = np.array([0] * 9 + [1] * 3)   # one grasp has three times the examples
+    losses = {}
+    for balanced in (True, False):
+        torch.manual_seed(0)
+        model = build_model('paper_mlp', 3)
+        with torch.no_grad():
+            logits = model(torch.as_tensor(x))
+        per = torch.nn.functional.cross_entropy(logits, torch.as_tensor(y), reduction='none')
+        w = torch.where(torch.as_tensor(y) == 0, 12 / (9 * 2), 12 / (3 * 2))
+        want = float((per * w).sum() / w.sum()) if balanced else float(per.mean())
+        history = fit(model, x, y, Recipe('paper_mlp', epochs=1, batch_size=12, lr=0.0,
+                                          augment=False, class_weights=balanced))
+        losses[balanced] = (history[0], want)
+    for got, want in losses.values():
+        assert abs(got - want) < 1e-4
+    assert abs(losses[True][1] - losses[False][1]) > 1e-3

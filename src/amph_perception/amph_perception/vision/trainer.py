@@ -39,6 +39,10 @@ class Recipe:
     augment: bool = True
     label_smoothing: float = 0.0
     seed: int = 0
+    #: Weigh each grasp's examples so that every grasp counts the same in the loss (True),
+    #: or every example the same (False). With two objects sharing a grasp (spoon and banana,
+    #: tripod) balancing grasps halves each spoon view's weight against a dice view's.
+    class_weights: bool = True
 
 
 @dataclass
@@ -54,8 +58,13 @@ class AdaptRecipe:
     seed: int = 0
 
 
+#: The CNN weighs every example the same (class_weights False). On 4 validation folds of the
+#: scene-version-2 training pool (bench_vision --validate 4) a full retrain on all seven
+#: objects got 30 of 840 wrong (spoon 11, dice 15) against 46 (spoon 31, dice 12) with the
+#: grasps balanced; the six-object model and adaptation are unchanged (six grasps of one
+#: object each weigh the same either way; adapt() keeps its own class weights).
 DEFAULT_RECIPE = Recipe('cnn', epochs=40, batch_size=64, lr=4e-3, weight_decay=1e-4,
-                        augment=True, label_smoothing=0.1)
+                        augment=True, label_smoothing=0.1, class_weights=False)
 PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_decay=0.0,
                       augment=False)
 
@@ -177,10 +186,13 @@ def fit(model, inputs, labels, recipe, progress=None):
     steps_per_epoch = max(1, math.ceil(len(x) / recipe.batch_size))
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=recipe.lr, total_steps=recipe.epochs * steps_per_epoch, pct_start=0.2)
-    # Class weights balance the loss when one grasp has more objects than another.
-    counts = torch.bincount(y, minlength=len(GRASPS)).float()
-    weights = torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
-                          torch.zeros_like(counts))
+    # Class weights (recipe.class_weights) balance the loss over the grasps present.
+    weights = None
+    if recipe.class_weights:
+        counts = torch.bincount(y, minlength=len(GRASPS)).float()
+        weights = torch.where(counts > 0,
+                              counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
+                              torch.zeros_like(counts))
     loss_fn = nn.CrossEntropyLoss(weight=weights, label_smoothing=recipe.label_smoothing)
     # Convolutions run faster on channels-last tensors on CPU (~15 % here).
     fmt = torch.channels_last if _has_conv(model) else torch.contiguous_format
