@@ -78,7 +78,12 @@ LEAN_BROADPHASE = False
 #: is the gelatin box's lateral grasp, whose contacts are then pushed apart by velocity
 #: (11/20 held on trial seeds 20-39 against 18/20 with split impulse, the rest of this hand
 #: the same). A velocity motor pushing hinges back under split impulse was tried and left
-#: them 0.06-0.12 rad past their stops.
+#: them 0.06-0.12 rad past their stops; contact ERP 0.05 or a contact slop of 3-6 mm did not
+#: bring the box back (11-13/20). The lateral posture's thumb rotation at 0.25-0.35 instead of
+#: 0 holds it 52-54/60 on seeds 0-59 (amph_control's table, not changed here). With the
+#: fingertips' mass this hand holds the mug at 15 contact points a step (12.9 before), 444 vs
+#: 429 us a contact step (bench_sim.py --rows, load 2): the mug routine 8.2-8.7x real time
+#: against 8.5-10.3x before (thread CPU, medians of four interleaved seeded runs, load 2-12).
 SPLIT_IMPULSE = False
 #: The most force (N) the base's constraint or each slide's motor applies.
 BASE_FORCE = 2000.0
