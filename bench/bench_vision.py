@@ -280,6 +280,9 @@ def _child(task, arch, payload, queue):
     from amph_perception.vision.models import build_model
     from amph_perception.vision.preprocess import channels_of, PREPROCESSING
     from amph_perception.vision.trainer import adapt, adapt_recipe_for, recipe_for, train_default
+    if 'tap_first' in payload:  # the GraspCNN option, for comparisons in one run
+        from amph_perception.vision import models
+        models.TAP_FIRST = bool(payload['tap_first'])
     data = np.load(payload['npz'])
     prep = payload.get('preprocessing') or PREPROCESSING
     channels = channels_of(prep) if arch == 'cnn' else 3
@@ -309,6 +312,7 @@ def _child(task, arch, payload, queue):
         recipe = recipe_for(arch)
         if payload.get('recipe') == 'previous':
             _previous_recipe(recipe)
+        recipe.epochs = payload.get('epochs', recipe.epochs)
         t0, c0 = time.perf_counter(), time.thread_time()
         train_default(x, y, recipe, holdout=0.25)  # the trainer node's FULL retrain
         out = {'seconds': time.perf_counter() - t0, 'thread_cpu_s': time.thread_time() - c0,
