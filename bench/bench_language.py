@@ -17,9 +17,8 @@ grounding) and speech decoding.
                                                            # beside the same run unadapted
     python bench/bench_language.py --set tuning --kws-sweep   # + what confirming the keyword
                                   # (spotter thresholds, longer minimum keyword) would leave
-    python bench/bench_language.py --set tuning --verify-sweep   # + what utterance
-                                  # verification (an option) at each threshold would leave
-    python bench/bench_language.py --recognizer '{"verify_threshold": 1.5}'   # with it on
+    python bench/bench_language.py --set tuning --recognizer '{"verify_threshold": null}' \
+        --verify-sweep            # + what utterance verification at each threshold would leave
 
 Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
 CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
@@ -632,9 +631,7 @@ def main(argv=None):
                          'score (SpeechRecognizer.verification_score; outside the timed '
                          'decode) and print what verify_threshold at each of '
                          'speech.VERIFY_THRESHOLDS would leave; decodes the enrollment script '
-                         'too. Sweep with the check off (the default); with it on '
-                         '(--recognizer \'{"verify_threshold": 1.5}\') it counts what it '
-                         'turned away')
+                         'too. Run it with --recognizer \'{"verify_threshold": null}\'')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')

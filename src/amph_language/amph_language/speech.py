@@ -25,9 +25,8 @@ disjoint from the benchmark's held-out ones (bench/bench_language.py --set tunin
 A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
 rival in the decode's word lattice (another command word at the same time, of posterior
 >= MAX_RIVAL) is not acted on: it is decoded again like a partial path, and turned away
-("low confidence") if the rival stays. Optionally (verify_threshold, an option: held out it
-cost 1.3 points of untrained success and 15 % more decoding CPU), a command about to be acted
-on is verified last: its words' forced-alignment score over the utterance, per frame, against
+("low confidence") if the rival stays. A command about to be acted on is verified last
+(VERIFY_THRESHOLD): its words' forced-alignment score over the utterance, per frame, against
 an unconstrained phone loop's (pocketsphinx's allphone search) on the same audio; ordinary
 speech that the grammar search forced onto a command, a spoken "hand" in it too, fits its
 words worse than it fits a phone loop. Streams are cut into utterances by Endpointer, whose
@@ -88,16 +87,13 @@ KWS_MARGIN_S = 0.2
 KWS_THRESHOLD = 1e-35
 KWS_THRESHOLDS = (1e-40, 1e-35, 1e-30, 1e-25, 1e-20)
 
-#: Utterance verification (SpeechRecognizer verify_threshold, an option, off by default):
-#: with it, a command is acted on only when its words' forced alignment scores at least
-#: VERIFY_THRESHOLD per 10 ms frame above the phone loop's decode of the same audio (see
-#: verification_score), chosen on the tuning voices among VERIFY_THRESHOLDS
-#: (bench_language.py --set tuning --verify-sweep). Not the default: held out it lost 3
-#: right commands (untrained 89.1 -> 87.8 %, more than the 1 point allowed) and decoding
-#: fell below 10x real time (10.8x -> 9.4x thread CPU at load 9-12). VERIFY_DS: the phone
-#: loop scores every VERIFY_DS-th frame's senones (pocketsphinx ds): a coarser loop, about
-#: 2.5x cheaper, separated commands from other speech as well as the full one on the tuning
-#: voices (see the package README).
+#: Utterance verification (SpeechRecognizer verify_threshold): a command is acted on only
+#: when its words' forced alignment scores at least this much per 10 ms frame above the
+#: phone loop's decode of the same audio (see verification_score; None = no check), chosen
+#: on the tuning voices among VERIFY_THRESHOLDS (bench_language.py --set tuning
+#: --verify-sweep). VERIFY_DS: the phone loop scores every VERIFY_DS-th frame's senones
+#: (pocketsphinx ds): a coarser loop, 3x cheaper, separated commands from other speech as
+#: well as the full one there (see the package README).
 VERIFY_THRESHOLD = 1.5
 VERIFY_DS = 3
 VERIFY_THRESHOLDS = (-2.0, 0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
@@ -298,7 +294,7 @@ class SpeechRecognizer:
                  retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
                  heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
                  mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
-                 kws_margin_s=KWS_MARGIN_S, verify_threshold=None,
+                 kws_margin_s=KWS_MARGIN_S, verify_threshold=VERIFY_THRESHOLD,
                  verify_ds=VERIFY_DS, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
@@ -364,9 +360,8 @@ class SpeechRecognizer:
         per 10 ms frame (pocketsphinx's log units, see verification_score) must be at least
         verify_threshold, else nothing is acted on (reason "not verified"; no retry).
         Ordinary speech the grammar search forced onto a command scores low, with a spoken
-        "hand" in it too. None = no such check (the default); VERIFY_THRESHOLD (1.5) was
-        chosen on the tuning voices (bench_language.py --set tuning --verify-sweep); see the
-        package README for why it is an option.
+        "hand" in it too. None = no such check. VERIFY_THRESHOLD was chosen on the tuning
+        voices (bench_language.py --set tuning --verify-sweep); see the package README.
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.

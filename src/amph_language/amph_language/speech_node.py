@@ -49,12 +49,12 @@ class SpeechNode(Node):
             description='confirm the keyword with pocketsphinx\'s keyphrase search at this '
                         'threshold (e.g. 1e-30) on the keyword\'s audio before a command is '
                         'published (logged as "keyword not confirmed"); <= 0 = no such check'))
-        self.declare_parameter('verify', False, d(
+        self.declare_parameter('verify', VERIFY_THRESHOLD is not None, d(
             description='utterance verification: publish a command only when its words, '
                         'force-aligned to the utterance, score at least verify_threshold per '
                         'frame against a phone loop on the same audio (logged as "not '
-                        'verified"); false (the default) = no such check'))
-        self.declare_parameter('verify_threshold', float(VERIFY_THRESHOLD), d(
+                        'verified"); false = no such check'))
+        self.declare_parameter('verify_threshold', float(VERIFY_THRESHOLD or 0.0), d(
             description='the verification score (log units per 10 ms frame, command words '
                         'against the phone loop) a command needs when verify is true'))
         self.declare_parameter('mllr', '', d(

@@ -18,11 +18,6 @@ def rec():
 
 
 @pytest.fixture(scope='module')
-def verifying():
-    return SpeechRecognizer(keyword='hand', verify_threshold=VERIFY_THRESHOLD)
-
-
-@pytest.fixture(scope='module')
 def nlu():
     return Understander()
 
@@ -446,37 +441,38 @@ def test_keyword_spotter_also_guards_arming(monkeypatch):
     assert rec._armed_until is None
 
 
-def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, verifying, nlu):
+def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, nlu):
     # espeak-ng en-us 160, clean: the keyword is really there ("... a hand ..."), the spotter
     # confirms it, and the grammar search forces the rest onto "release two grip fingers"
     # (open): the recogniser without verification acts on it (as the shipped one did in the
     # held-out bench); its words fit the audio far worse than a phone loop does
     spoken = synthesise('Give me a hand with these heavy boxes please', 'en-us', 160)
-    assert rec.verify_threshold is None     # an option: off by default
-    heard = rec.recognize(spoken)
+    plain = SpeechRecognizer(keyword='hand', verify_threshold=None)
+    heard = plain.recognize(spoken)
     assert heard.accepted and heard.verify is None, heard
     assert nlu.understand(heard.text).action is not None, heard
-    off_score = rec.verification_score(text=heard.heard)
+    off_score = plain.verification_score(text=heard.heard)
     assert off_score is not None and off_score < VERIFY_THRESHOLD
-    result = verifying.recognize(spoken)
+    assert rec.verify_threshold == VERIFY_THRESHOLD is not None
+    result = rec.recognize(spoken)
     assert not result.accepted and result.text == '', result
     assert result.reason.startswith('not verified'), result
     assert result.verify is not None and result.verify < VERIFY_THRESHOLD
     for command, expected in (('hand, open hand', ('open', None)),
                               ('hand, perform a pinch grasp', ('grasp', 'pinch'))):
-        result = verifying.recognize(synthesise(command, 'en-us', 160))
+        result = rec.recognize(synthesise(command, 'en-us', 160))
         assert result.accepted and result.verify >= VERIFY_THRESHOLD, result
         r = nlu.understand(result.text)
         assert (r.action, r.grasp) == expected, (result, r)
 
 
-def test_verification_runs_only_on_a_command_about_to_be_acted_on(verifying, monkeypatch):
+def test_verification_runs_only_on_a_command_about_to_be_acted_on(rec, monkeypatch):
     def refuse(*_args, **_kwargs):
         raise AssertionError('verification of an utterance that would not act')
 
-    monkeypatch.setattr(verifying, 'verification_score', refuse)
+    monkeypatch.setattr(rec, 'verification_score', refuse)
     for spoken in ('what time is it', 'perform a spherical grasp'):   # no keyword
-        result = verifying.recognize(synthesise(spoken, 'en-us', 160))
+        result = rec.recognize(synthesise(spoken, 'en-us', 160))
         assert not result.accepted and result.verify is None, result
 
 

@@ -146,12 +146,12 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
         assert node.recognizer.kws_threshold is None      # <= 0 still turns it off
         node.destroy_node()
         node = SpeechNode(context=context, parameter_overrides=[
-            Parameter('source', value='topic'), Parameter('verify_threshold', value=-3.0)])
-        assert node.recognizer.verify_threshold is None   # verify is off by default
+            Parameter('source', value='topic'), Parameter('verify', value=False),
+            Parameter('verify_threshold', value=-3.0)])
+        assert node.recognizer.verify_threshold is None   # verify:=false turns it off
         node.destroy_node()
         node = SpeechNode(context=context, parameter_overrides=[
-            Parameter('source', value='topic'), Parameter('verify', value=True),
-            Parameter('verify_threshold', value=-3.0)])
+            Parameter('source', value='topic'), Parameter('verify_threshold', value=-3.0)])
         assert node.recognizer.verify_threshold == -3.0   # negative scores are thresholds
         node.destroy_node()
     finally:

@@ -120,7 +120,9 @@ DEFAULT_ARCHITECTURE = 'cnn'
 #: tap_first). Measured on 4 validation folds of the training pool, two seeds: wrong images
 #: of 840 at the end of adaptation 23 / 32 against 28 / 30 without, after a full retrain
 #: 23 / 24 against 23 / 25 (dice 7 / 14 against 11 / 14): noise, for ~4 % more retrain
-#: time, so not the default.
+#: time, so not the default. On the scene-version-2 pool (examples weighed equally): end
+#: 34 against 46, full 32 against 30, but with 38 epochs (to pay for it) 39 / 37: no gain
+#: that holds; retrain thread CPU in 4 interleaved pairs 32.3 s mean both (+-3 s).
 TAP_FIRST = False
 
 
