@@ -93,7 +93,11 @@ KWS_THRESHOLDS = (1e-40, 1e-35, 1e-30, 1e-25, 1e-20)
 #: on the tuning voices among VERIFY_THRESHOLDS (bench_language.py --set tuning
 #: --verify-sweep). VERIFY_DS: the phone loop scores every VERIFY_DS-th frame's senones
 #: (pocketsphinx ds): a coarser loop, 3x cheaper, separated commands from other speech as
-#: well as the full one there (see the package README).
+#: well as the full one there (see the package README). The default, for the hand must not act
+#: unasked: held out it turned away 14 of the 21 everyday sentences acted on (of 200), all 6
+#: enrollment-script ones and 1 of 2 wrong in-grammar actions, for 3 right commands lost
+#: (untrained 89.1 -> 87.8 %) and about 9 % more decoding CPU (12.7x -> 11.6x real time at
+#: load 1.7, interleaved).
 VERIFY_THRESHOLD = 1.5
 VERIFY_DS = 3
 VERIFY_THRESHOLDS = (-2.0, 0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
