@@ -26,6 +26,8 @@ recipe without looking at the held-out views: each object's images are split int
 wrong validation images per object summed over the folds (before the new object, at the end,
 the worst step, after a full retrain) and writes out/bench/vision_validate.json, with every
 wrong validation image (index into the pool in load order, fold, step). No speed.
+--colour-jitter X trains with trainer.COLOUR_JITTER = X (the per-colour lighting jitter), to
+measure it against the default in separate runs with the same folds and seed.
 """
 
 import argparse
@@ -464,8 +466,13 @@ def main(argv=None):
                                                        'vision_adaptation.png'))
     parser.add_argument('--errors', default=os.path.join(TOP, 'docs', 'img', 'vision_errors.png'),
                         help='montage of the wrong held-out images of the default model')
+    parser.add_argument('--colour-jitter', type=float, default=None,
+                        help='trainer.COLOUR_JITTER for this run (an option to measure)')
     args = parser.parse_args(argv)
     from amph_common import GRASPS
+    if args.colour_jitter is not None:
+        from amph_perception.vision import trainer
+        trainer.COLOUR_JITTER = args.colour_jitter
 
     from amph_perception.vision import PAPER_OBJECT_GRASPS
     from amph_perception.vision.preprocess import (check_preprocessing, PREPROCESSING,

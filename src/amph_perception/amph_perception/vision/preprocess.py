@@ -31,9 +31,20 @@ LEGACY_PREPROCESSING = 'fixed-0'
 EXPOSURE_PREPROCESSING = 'exposure-1'
 #: Full view plus the native-resolution centre of a 160x120 frame, 6 channels.
 CENTRE_PREPROCESSING = 'exposure-1-centre'
+#: An option: the second view is the 80x60 of the frame around its most salient region
+#: (spectral residual), within SALIENT_SHIFT of the centre, instead of the fixed centre.
+#: Not the default: on 4 validation folds of the scene-version-2 pool (seeds 0 / 1) wrong
+#: of 840 at the end of adaptation 36 / 49 against 46 / 50, after a full retrain 37 / 43
+#: against 30 / 31 (dice 17 / 22 against 15 / 15); in the wrong images the fixed centre
+#: held the object but for dice hidden behind their stand, and saliency is drawn to the
+#: stand's edges. It costs 0.5-0.8 ms more per frame (thread CPU, load 2.9): over budget.
+SALIENT_PREPROCESSING = 'exposure-1-salient'
 #: Name of the current preprocessing (stored in every model file).
 PREPROCESSING = CENTRE_PREPROCESSING
-PREPROCESSINGS = (LEGACY_PREPROCESSING, EXPOSURE_PREPROCESSING, CENTRE_PREPROCESSING)
+PREPROCESSINGS = (LEGACY_PREPROCESSING, EXPOSURE_PREPROCESSING, CENTRE_PREPROCESSING,
+                  SALIENT_PREPROCESSING)
+#: Largest shift (x, y) of the salient view from the centre, in pixels of the 160x120 frame.
+SALIENT_SHIFT = (24, 18)
 #: The frame size the centre view is cut from (any input is resized to it first).
 FRAME_WIDTH = 2 * WIDTH
 FRAME_HEIGHT = 2 * HEIGHT
@@ -130,6 +141,49 @@ def centre_views(image):
     return resize(frame), centre
 
 
+def spectral_saliency(frame):
+    """Return the spectral-residual saliency (Hou & Zhang 2007) of a frame, 80x60 float32.
+
+    The log amplitude spectrum of the 64x48 grey image less its local average (what is
+    not expected of a natural image), back with the original phase: large where the frame
+    has something unlike its surroundings (an object against flat walls).
+    """
+    grey = cv2.cvtColor(check_rgb(frame), cv2.COLOR_RGB2GRAY)
+    small = cv2.resize(grey, (64, 48), interpolation=cv2.INTER_AREA).astype(np.float32)
+    spec = np.fft.fft2(small)
+    log_amp = np.log(np.abs(spec) + 1e-6).astype(np.float32)
+    residual = log_amp - cv2.blur(log_amp, (3, 3))
+    sal = np.abs(np.fft.ifft2(np.exp(residual) * np.exp(1j * np.angle(spec)))) ** 2
+    sal = cv2.GaussianBlur(sal.astype(np.float32), (0, 0), 2.5)
+    return cv2.resize(sal, (WIDTH, HEIGHT), interpolation=cv2.INTER_LINEAR)
+
+
+def salient_origin(frame):
+    """Return (top, left) in the 160x120 `frame` of the 80x60 window of most saliency.
+
+    The window moves at most SALIENT_SHIFT from the centre, in steps of 2 pixels; ties
+    keep the position nearest the centre's row-major order (the first found).
+    """
+    sal = spectral_saliency(frame)
+    ii = cv2.integral(sal.astype(np.float64))  # (61, 81), at half the frame's resolution
+    dx, dy = SALIENT_SHIFT[0] // 2, SALIENT_SHIFT[1] // 2
+    t0, l0 = (HEIGHT - HEIGHT // 2) // 2, (WIDTH - WIDTH // 2) // 2
+    tops = np.arange(t0 - dy, t0 + dy + 1)[:, None]
+    lefts = np.arange(l0 - dx, l0 + dx + 1)[None, :]
+    h, w = HEIGHT // 2, WIDTH // 2
+    sums = (ii[tops + h, lefts + w] - ii[tops, lefts + w] - ii[tops + h, lefts]
+            + ii[tops, lefts])
+    r, c = np.unravel_index(int(np.argmax(sums)), sums.shape)
+    return 2 * int(tops[r, 0]), 2 * int(lefts[0, c])
+
+
+def salient_views(image):
+    """Return (full, salient): the 80x60 view of the frame and its most salient 80x60."""
+    frame = resize(image, FRAME_WIDTH, FRAME_HEIGHT)
+    top, left = salient_origin(frame)
+    return resize(frame), frame[top:top + HEIGHT, left:left + WIDTH]
+
+
 def _metering_weights():
     yy, xx = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
     w = np.exp(-0.5 * (((xx - (WIDTH - 1) / 2) / (METERING_SIGMA * WIDTH)) ** 2
@@ -156,7 +210,8 @@ def auto_exposure(small):
 
 def channels_of(method):
     """Return the number of input channels a preprocessing gives (3 or 6)."""
-    return 6 if check_preprocessing(method) == CENTRE_PREPROCESSING else 3
+    return 6 if check_preprocessing(method) in (CENTRE_PREPROCESSING,
+                                                SALIENT_PREPROCESSING) else 3
 
 
 def check_preprocessing(method):
@@ -174,8 +229,9 @@ def preprocess(image, method=PREPROCESSING):
     """
     check_preprocessing(method)
     scale = np.float32(1.0 / 255.0)
-    if method == CENTRE_PREPROCESSING:
-        full, centre = centre_views(image)
+    if method in (CENTRE_PREPROCESSING, SALIENT_PREPROCESSING):
+        views = centre_views if method == CENTRE_PREPROCESSING else salient_views
+        full, centre = views(image)
         full = full.astype(np.float32) * scale
         gain = np.float32(exposure_gain(full))
         both = np.concatenate([full, centre.astype(np.float32) * scale], axis=2)

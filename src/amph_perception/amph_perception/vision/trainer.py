@@ -127,6 +127,15 @@ def _affine_grid(theta, shape):
     return cols[:, None] + rows[:, :, None]
 
 
+#: Half-range of the per-colour-channel gain and bias of the lighting augmentation (the
+#: balance of the colours; the brightness and contrast jitter are separate). An option for
+#: measurement: the dice (cream) and the spoon (neutral grey) differ by a tint of about this
+#: size. On 4 validation folds of the scene-version-2 pool, wrong of 840 at the end of
+#: adaptation / after a full retrain: 0.1 46 / 30 and 50 / 31 (seeds 0, 1), 0.03 44 / 31
+#: (seed 0), 0 41 / 34 (seed 0): within the noise, so 0.1 stays.
+COLOUR_JITTER = 0.1
+
+
 def augment_batch(x, gen):
     """Random placement and lighting: the views a palm camera sees of one object.
 
@@ -163,8 +172,9 @@ def augment_batch(x, gen):
         parts.append(nn.functional.grid_sample(part, grid, padding_mode='reflection',
                                                align_corners=False))
     out = parts[0] if views == 1 else torch.cat(parts, dim=1)
-    gain = 1.0 + 0.2 * (rand(n, 1, 1, 1) - 0.5) + 0.1 * (2 * rand(n, 3, 1, 1) - 1)
-    bias = 0.4 * (rand(n, 1, 1, 1) - 0.5) + 0.1 * (2 * rand(n, 3, 1, 1) - 1)
+    tint = COLOUR_JITTER
+    gain = 1.0 + 0.2 * (rand(n, 1, 1, 1) - 0.5) + tint * (2 * rand(n, 3, 1, 1) - 1)
+    bias = 0.4 * (rand(n, 1, 1, 1) - 0.5) + tint * (2 * rand(n, 3, 1, 1) - 1)
     if views == 2:
         gain, bias = gain.repeat(1, 2, 1, 1), bias.repeat(1, 2, 1, 1)
     return out * gain + bias
