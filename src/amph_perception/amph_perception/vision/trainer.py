@@ -132,7 +132,8 @@ def _affine_grid(theta, shape):
 #: measurement: the dice (cream) and the spoon (neutral grey) differ by a tint of about this
 #: size. On 4 validation folds of the scene-version-2 pool, wrong of 840 at the end of
 #: adaptation / after a full retrain: 0.1 46 / 30 and 50 / 31 (seeds 0, 1), 0.03 44 / 31
-#: (seed 0), 0 41 / 34 (seed 0): within the noise, so 0.1 stays.
+#: and 43 / 33, 0 41 / 34 (seed 0): the end a little better, the full retrain a little
+#: worse (dice 16 / 16 against 15 / 15), each within the seeds' spread, so 0.1 stays.
 COLOUR_JITTER = 0.1
 
 
