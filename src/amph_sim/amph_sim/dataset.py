@@ -141,17 +141,26 @@ def scene_for(seed, name, index, version=SCENES, aspect=4 / 3):
     rng = random.Random(f'amph-{seed}-{name}-{index}')
     if version == 2:
         return _scene_v2(rng, name, aspect)
+    colour, far = _object_look(rng, name)
+    # Version 1's draw order (the placement, then the look) keeps its images pixel for pixel.
+    scene = _placement(rng, far)
+    scene.update(_surroundings(rng), object_colour=colour + (1.0,),
+                 noise=rng.uniform(0.0, 6.0), noise_seed=rng.randrange(2 ** 31))
+    return scene
+
+
+def _object_look(rng, name):
+    """Draw the object's colour (its own, jittered); return it and the farthest distance."""
     spec = lookup(name)
     jitter = rng.uniform(0.9, 1.1)
     colour = tuple(min(1.0, c * jitter + rng.uniform(-0.03, 0.03)) for c in spec.colour[:3])
     size = max(spec_extent(name), 1e-3)
-    far = 0.35 * min(1.0, max(0.45, size / 0.12))
+    return colour, 0.35 * min(1.0, max(0.45, size / 0.12))
+
+
+def _surroundings(rng):
+    """Draw the floor, walls, stand colour and light of a scene."""
     return dict(
-        distance=rng.uniform(0.07, far),
-        right=rng.uniform(-0.28, 0.28), up=rng.uniform(-0.2, 0.2),
-        yaw=rng.uniform(-math.pi, math.pi), tilt=rng.uniform(-0.2, 0.2),
-        cam_yaw=rng.uniform(-0.12, 0.12), cam_pitch=rng.uniform(-0.12, 0.12),
-        cam_roll=rng.uniform(-0.3, 0.3),
         floor=_random_colour(rng), wall=_random_colour(rng), stand=_random_colour(rng),
         side_wall=_random_colour(rng),
         wall_x=rng.uniform(0.6, 2.5), wall_y=rng.uniform(0.6, 2.5),
@@ -160,12 +169,11 @@ def scene_for(seed, name, index, version=SCENES, aspect=4 / 3):
                    lightColor=tuple(rng.uniform(0.8, 1.0) for _ in range(3)),
                    lightAmbientCoeff=rng.uniform(0.25, 0.7),
                    lightDiffuseCoeff=rng.uniform(0.3, 0.8),
-                   lightSpecularCoeff=rng.uniform(0.0, 0.3), shadow=0),
-        object_colour=colour + (1.0,),
-        noise=rng.uniform(0.0, 6.0), noise_seed=rng.randrange(2 ** 31))
+                   lightSpecularCoeff=rng.uniform(0.0, 0.3), shadow=0))
 
 
 def _placement(rng, far):
+    """Draw where the object stands in the camera's view and the camera's wobble."""
     return dict(distance=rng.uniform(0.07, far),
                 right=rng.uniform(-0.28, 0.28), up=rng.uniform(-0.2, 0.2),
                 yaw=rng.uniform(-math.pi, math.pi), tilt=rng.uniform(-0.2, 0.2),
@@ -175,24 +183,11 @@ def _placement(rng, far):
 
 def _scene_v2(rng, name, aspect):
     """Draw a version-2 scene: the v1 ranges, the stand's width, a plausible aim."""
-    spec = lookup(name)
-    jitter = rng.uniform(0.9, 1.1)
-    colour = tuple(min(1.0, c * jitter + rng.uniform(-0.03, 0.03)) for c in spec.colour[:3])
-    size = max(spec_extent(name), 1e-3)
-    far = 0.35 * min(1.0, max(0.45, size / 0.12))
-    scene = dict(
-        floor=_random_colour(rng), wall=_random_colour(rng), stand=_random_colour(rng),
-        side_wall=_random_colour(rng),
-        wall_x=rng.uniform(0.6, 2.5), wall_y=rng.uniform(0.6, 2.5),
-        light=dict(lightDirection=(rng.uniform(-1, 1), rng.uniform(-1, 1),
-                                   rng.uniform(0.2, 1.5)),
-                   lightColor=tuple(rng.uniform(0.8, 1.0) for _ in range(3)),
-                   lightAmbientCoeff=rng.uniform(0.25, 0.7),
-                   lightDiffuseCoeff=rng.uniform(0.3, 0.8),
-                   lightSpecularCoeff=rng.uniform(0.0, 0.3), shadow=0),
-        object_colour=colour + (1.0,),
-        noise=rng.uniform(0.0, 6.0), noise_seed=rng.randrange(2 ** 31),
-        stand_width=math.exp(rng.uniform(*(math.log(w) for w in STAND_RANGE))))
+    colour, far = _object_look(rng, name)
+    scene = _surroundings(rng)
+    scene.update(object_colour=colour + (1.0,),
+                 noise=rng.uniform(0.0, 6.0), noise_seed=rng.randrange(2 ** 31),
+                 stand_width=math.exp(rng.uniform(*(math.log(w) for w in STAND_RANGE))))
     for draws in range(1, MAX_DRAWS + 1):
         scene.update(_placement(rng, far))
         inside, fraction = view_fraction(name, scene, aspect)
