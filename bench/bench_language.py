@@ -515,59 +515,52 @@ def script_reading(rec, nlu, conditions, vsweep=False):
     return out
 
 
+def trade_row(rows, oog, other, reading, keep):
+    """What acting only on utterances that `keep` accepts would leave of this run's actions.
+
+    Counted, without retry: success per set, right commands lost, wrong ones left,
+    out-of-grammar, other-speech (and clean other-speech) and enrollment-script actions left.
+    """
+    outs = [o for r in rows for o in r['utterances']]
+    out = {}
+    for which in ('trained', 'untrained'):
+        sel = [o for r in rows if r['set'] == which for o in r['utterances']]
+        out[f'{which}_success_pct'] = 100.0 * sum(
+            o['kind'] == 'success' and keep(o) for o in sel) / len(sel)
+    out['right_lost'] = sum(o['kind'] == 'success' and not keep(o) for o in outs)
+    out['wrong_left'] = sum(o['kind'] == 'wrong action' and keep(o) for o in outs)
+    out['oog_speech_actions'] = sum(1 for o in oog if o['action'] and keep(o))
+    out['other_speech_actions'] = sum(1 for o in other if o['action'] and keep(o))
+    out['other_speech_actions_clean'] = sum(1 for o in other if o['action'] and keep(o)
+                                            and not o['noise'])
+    out['reading_actions'] = sum(1 for o in reading if o['action'] and keep(o))
+    return out
+
+
 def verify_trade(rows, oog, other, reading=(), thresholds=VERIFY_THRESHOLDS):
     """What utterance verification at each threshold would leave (verify_threshold).
 
-    Counted, without retry, on what this run acted on (its commands' verification scores,
-    --verify-sweep): success per set, right commands lost, wrong ones left, out-of-grammar,
-    other-speech and enrollment-script actions left.
+    Counted on what this run acted on (its commands' verification scores, --verify-sweep).
     """
-    outs = [o for r in rows for o in r['utterances']]
-    out = []
-    for th in thresholds:
-        def keep(o):
-            return o.get('verify') is not None and o['verify'] >= th
-        row = {'verify_threshold': th}
-        for which in ('trained', 'untrained'):
-            sel = [o for r in rows if r['set'] == which for o in r['utterances']]
-            row[f'{which}_success_pct'] = 100.0 * sum(
-                o['kind'] == 'success' and keep(o) for o in sel) / len(sel)
-        row['right_lost'] = sum(o['kind'] == 'success' and not keep(o) for o in outs)
-        row['wrong_left'] = sum(o['kind'] == 'wrong action' and keep(o) for o in outs)
-        row['oog_speech_actions'] = sum(1 for o in oog if o['action'] and keep(o))
-        row['other_speech_actions'] = sum(1 for o in other if o['action'] and keep(o))
-        row['other_speech_actions_clean'] = sum(1 for o in other if o['action'] and keep(o)
-                                                and not o['noise'])
-        row['reading_actions'] = sum(1 for o in reading if o['action'] and keep(o))
-        out.append(row)
-    return out
+    return [{'verify_threshold': th,
+             **trade_row(rows, oog, other, reading,
+                         lambda o, th=th: o.get('verify') is not None and o['verify'] >= th)}
+            for th in thresholds]
 
 
 def kws_trade(rows, oog, other, reading=()):
     """What confirming the keyword with the spotter at each threshold would leave.
 
-    Counted, without retry, on what this run acted on: success per set, right commands lost,
-    wrong ones left, out-of-grammar and other-speech actions left; the same for a longer
-    minimum keyword (keyword_s >= t, the grammar path's keyword segment).
+    Counted on what this run acted on; the same for a longer minimum keyword (keyword_s >= t,
+    the grammar path's keyword segment).
     """
-    outs = [o for r in rows for o in r['utterances']]
-
-    def row(keep):
-        out = {}
-        for which in ('trained', 'untrained'):
-            sel = [o for r in rows if r['set'] == which for o in r['utterances']]
-            out[f'{which}_success_pct'] = 100.0 * sum(
-                o['kind'] == 'success' and keep(o) for o in sel) / len(sel)
-        out['right_lost'] = sum(o['kind'] == 'success' and not keep(o) for o in outs)
-        out['wrong_left'] = sum(o['kind'] == 'wrong action' and keep(o) for o in outs)
-        out['oog_speech_actions'] = sum(1 for o in oog if o['action'] and keep(o))
-        out['other_speech_actions'] = sum(1 for o in other if o['action'] and keep(o))
-        out['reading_actions'] = sum(1 for o in reading if o['action'] and keep(o))
-        return out
-
-    kws = [{'kws_threshold': th, **row(lambda o, th=th: th in (o.get('kws') or ()))}
+    kws = [{'kws_threshold': th,
+            **trade_row(rows, oog, other, reading,
+                        lambda o, th=th: th in (o.get('kws') or ()))}
            for th in KWS_THRESHOLDS]
-    dur = [{'min_keyword_s': t, **row(lambda o, t=t: (o.get('keyword_s') or 0.0) >= t)}
+    dur = [{'min_keyword_s': t,
+            **trade_row(rows, oog, other, reading,
+                        lambda o, t=t: (o.get('keyword_s') or 0.0) >= t)}
            for t in (0.2, 0.3, 0.35, 0.4, 0.45)]
     return {'kws': kws, 'min_keyword_s': dur}
 
