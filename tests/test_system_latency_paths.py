@@ -64,7 +64,10 @@ def test_replayed_fist_closes_the_hand(system):
     assert system.open_and_settle(timeout=10.0)
     with system.lock:
         system.commands.clear()
-    src = system.start_emg('rest:1.5,fist:1.5,rest:1.0')
+    # A 3 s fist: the gesture node needs most of a second of fist windows to vote it in, and
+    # a clean-clone CI run once saw the whole process stall for 0.56 s in a 1.5 s fist (the
+    # node's '/emg/raw timeout' reset it to rest and no CLOSE came).
+    src = system.start_emg('rest:1.5,fist:3.0,rest:1.0')
     assert [g for _, g in src.onsets] == ['rest', 'fist', 'rest']
     assert system.wait(lambda: system.stream_start() is not None, 10.0)
     fist_onset = system.stream_start() + src.onsets[1][0] / src.sample_rate_hz
