@@ -104,27 +104,25 @@ class SpeechNode(Node):
                                + '); say '
                                f'"{self.recognizer.keyword or ""} <command>"'.replace('  ', ' '))
 
-    def _check_threshold(self, name):
-        """Return a safety check's threshold parameter, None when <= 0 (the check is off).
+    def _finite_parameter(self, name, off):
+        """Return a float parameter; NaN or infinity (`off` says what turns the check off).
 
-        NaN or infinity would switch a check off without saying so: refused in one line.
+        Either would switch a safety check off without saying so: refused in one line.
         """
         value = float(self.get_parameter(name).value)
         if not math.isfinite(value):
-            raise ValueError(f'parameter {name} must be a finite number (<= 0 turns its '
+            raise ValueError(f'parameter {name} must be a finite number ({off} turns its '
                              f'check off), not {value}')
+        return value
+
+    def _check_threshold(self, name):
+        """Return a safety check's threshold parameter, None when <= 0 (the check is off)."""
+        value = self._finite_parameter(name, '<= 0')
         return value if value > 0 else None
 
     def _verify_threshold(self):
-        """Return the verification threshold, None when parameter verify is false.
-
-        Any finite score is a threshold (it can be negative): NaN or infinity is refused in
-        one line, as for the other checks.
-        """
-        value = float(self.get_parameter('verify_threshold').value)
-        if not math.isfinite(value):
-            raise ValueError(f'parameter verify_threshold must be a finite number (verify:='
-                             f'false turns the check off), not {value}')
+        """Return the verification threshold (any finite score), None when verify is false."""
+        value = self._finite_parameter('verify_threshold', 'verify:=false')
         return value if self.get_parameter('verify').value else None
 
     def _open_microphone(self):
