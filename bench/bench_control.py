@@ -240,8 +240,7 @@ class SimMotor:
         self.motor = GearMotor(params.motor)
         self.tendon = None
         if motor_name != 'thumb_rotation':
-            tendon = params.thumb_tendon if motor_name == 'thumb_flex' else params.finger_tendon
-            self.tendon = Tendon(tendon, params.spring)
+            self.tendon = Tendon(params.tendon_params(motor_name), params.spring)
         self.substeps = 5
 
     def step(self, duty, dt):
