@@ -1,16 +1,6 @@
 """The live hold test waits as a grasp trial waits before it judges."""
 
-import pytest
-
 from amph_sim import trial
-from amph_sim.world import World
-
-
-@pytest.fixture(scope='module')
-def world():
-    w = World()
-    yield w
-    w.close()
 
 
 def test_a_hold_is_judged_no_sooner_than_settle_s_after_holding_began(world):

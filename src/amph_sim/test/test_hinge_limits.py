@@ -10,20 +10,12 @@ import pytest
 
 from amph_control.postures import load_postures, MOTOR_NAMES
 from amph_sim import trial
-from amph_sim.world import World
 
 #: rad past a limit a settled hinge may rest (Bullet's limits correct 20 % a step).
 END_TOLERANCE = 0.05
 #: rad past a limit a hinge may pass while a free hand closes or opens.
 MOTION_TOLERANCE = 0.08
 POSTURES = [name for name in load_postures().postures if name != 'open']
-
-
-@pytest.fixture(scope='module')
-def world():
-    w = World()
-    yield w
-    w.close()
 
 
 def _limits(world):

@@ -4,19 +4,10 @@ import math
 
 import numpy as np
 import pybullet as pb
-import pytest
 
 from amph_sim import trial
 
 PITCHER = '019_pitcher_base'
-
-
-@pytest.fixture(scope='module')
-def world():
-    from amph_sim.world import World
-    w = World()
-    yield w
-    w.close()
 
 
 def _mesh_to_palm(world, point):

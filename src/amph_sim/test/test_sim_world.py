@@ -6,13 +6,6 @@ from amph_sim.tendon import Tendon
 from amph_sim.world import World
 
 
-@pytest.fixture(scope='module')
-def world():
-    w = World()
-    yield w
-    w.close()
-
-
 def test_free_finger_settles_at_static_equilibrium(world):
     world.reset_hand()
     world.set_setpoints({'index_flex': 3.0})
