@@ -112,7 +112,11 @@ def view_fraction(name, scene, aspect=4 / 3, camera_yaw=CAMERA_YAW):
     palm camera; a vertex closer than 2 cm to the camera plane makes the fraction 0.
     """
     points, bounds = hull_points(name)
-    centre = bounds.mean(axis=0)
+    return points_view_fraction(points, bounds.mean(axis=0), scene, aspect, camera_yaw)
+
+
+def points_view_fraction(points, centre, scene, aspect=4 / 3, camera_yaw=CAMERA_YAW):
+    """Return view_fraction's figures for a body's points (N x 3, its frame) and centre."""
     cam = camera_rotation(scene, camera_yaw)
     rot = _object_rotation(scene['yaw'], scene['tilt'])
     d = scene['distance']
@@ -154,8 +158,12 @@ def _object_look(rng, name):
     spec = lookup(name)
     jitter = rng.uniform(0.9, 1.1)
     colour = tuple(min(1.0, c * jitter + rng.uniform(-0.03, 0.03)) for c in spec.colour[:3])
-    size = max(spec_extent(name), 1e-3)
-    return colour, 0.35 * min(1.0, max(0.45, size / 0.12))
+    return colour, _farthest(spec_extent(name))
+
+
+def _farthest(size):
+    """Return the farthest distance (m) an object whose largest extent is `size` is drawn at."""
+    return 0.35 * min(1.0, max(0.45, max(size, 1e-3) / 0.12))
 
 
 def _surroundings(rng):
@@ -304,3 +312,253 @@ def folder_version(folder):
                 except (OSError, ValueError, TypeError, AttributeError):
                     return None
     return None
+
+
+# ------------------------------------------------------------------ procedural shapes
+#: Shape families of the procedural pretraining scenes (shape_scene_for): pybullet
+#: primitives only, no YCB mesh. Each is drawn with its largest extent log-uniform in
+#: SHAPE_SIZE_RANGE, standing, lying or turned at random (_shape_rotation).
+SHAPE_FAMILIES = ('cube', 'box', 'plate', 'sphere', 'ellipsoid', 'cylinder', 'disc', 'rod',
+                  'capsule', 'blob_on_rod')
+#: Range (m) of a shape's largest extent (log-uniform).
+SHAPE_SIZE_RANGE = (0.01, 0.15)
+#: Shapes whose largest extent is under this (m) are 'small', the others 'large': the
+#: label is family x size (shape_label), 2 x len(SHAPE_FAMILIES) classes.
+SHAPE_SMALL = 0.04
+
+
+def shape_classes():
+    """Return the names of the shape labels ('<family>/small', '<family>/large')."""
+    return [f'{family}/{size}' for family in SHAPE_FAMILIES for size in ('small', 'large')]
+
+
+def shape_label(shape):
+    """Return the label index (into shape_classes) of a shape_scene_for shape."""
+    small = shape['size'] < SHAPE_SMALL
+    return 2 * SHAPE_FAMILIES.index(shape['family']) + (0 if small else 1)
+
+
+def _random_rotation(rng):
+    """Return a uniformly random rotation matrix (a random unit quaternion)."""
+    q = np.array([rng.gauss(0.0, 1.0) for _ in range(4)])
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+#: The fraction of shapes turned uniformly at random; the others stand upright or lie
+#: (their long axis vertical or horizontal, as objects rest), spun about that axis and
+#: tilted up to SHAPE_TILT (rad); the scene's yaw and tilt turn every shape further.
+SHAPE_RANDOM_POSE = 0.2
+SHAPE_TILT = 0.3
+
+
+def _shape_rotation(rng):
+    """Draw a shape's rotation in its body frame (see SHAPE_RANDOM_POSE)."""
+    if rng.random() < SHAPE_RANDOM_POSE:
+        return _random_rotation(rng)
+    rest = np.eye(3) if rng.random() < 0.5 else _rotation((0, 1, 0), math.pi / 2)
+    return (_rotation((1, 0, 0), rng.uniform(-SHAPE_TILT, SHAPE_TILT)) @ rest
+            @ _rotation((0, 0, 1), rng.uniform(-math.pi, math.pi)))
+
+
+def _part_extent(part, rot):
+    """Return the half-extents along the body's axes of a part turned by `rot`."""
+    kind = part['kind']
+    if kind == 'box':
+        return np.abs(rot) @ np.array(part['half'])
+    if kind in ('sphere', 'ellipsoid'):
+        axes = np.array(part['half'])
+        return np.sqrt((rot ** 2) @ (axes ** 2))
+    # Cylinder and capsule: the local z axis is theirs, half_length the cylinder's half.
+    axis = np.abs(rot[:, 2])
+    r, h = part['radius'], part['half_length']
+    if kind == 'capsule':
+        return axis * h + r
+    return axis * h + r * np.sqrt(np.clip(1 - axis ** 2, 0.0, 1.0))
+
+
+def _shape_parts(rng, family, size):
+    """Draw the parts (in the shape's own frame, its long axis z) of a family of `size`."""
+    def u(lo, hi):
+        return rng.uniform(lo, hi)
+    if family == 'cube':
+        return [dict(kind='box', half=(size / 2,) * 3, at=(0.0, 0.0, 0.0))]
+    if family in ('box', 'plate'):
+        a, b = (u(0.3, 0.8), u(0.3, 0.8)) if family == 'box' else (u(0.4, 1.0), u(0.05, 0.15))
+        return [dict(kind='box', half=(size * a / 2, size * b / 2, size / 2),
+                     at=(0.0, 0.0, 0.0))]
+    if family == 'sphere':
+        return [dict(kind='sphere', half=(size / 2,) * 3, at=(0.0, 0.0, 0.0))]
+    if family == 'ellipsoid':
+        return [dict(kind='ellipsoid', half=(size * u(0.3, 0.8) / 2, size * u(0.3, 0.8) / 2,
+                                             size / 2), at=(0.0, 0.0, 0.0))]
+    if family in ('cylinder', 'disc', 'rod'):
+        if family == 'cylinder':  # height 0.7-1.5 x the diameter
+            ratio = u(0.7, 1.5)
+            length, radius = (size, size / ratio / 2) if ratio >= 1 else (size * ratio,
+                                                                          size / 2)
+        elif family == 'disc':
+            length, radius = size * u(0.1, 0.3), size / 2
+        else:
+            length, radius = size, max(0.0015, size * u(0.03, 0.08))
+        return [dict(kind='cylinder', radius=radius, half_length=length / 2,
+                     at=(0.0, 0.0, 0.0))]
+    if family == 'capsule':
+        radius = size * u(0.1, 0.22)
+        return [dict(kind='capsule', radius=radius, half_length=size / 2 - radius,
+                     at=(0.0, 0.0, 0.0))]
+    if family == 'blob_on_rod':
+        blob = size * u(0.25, 0.4)
+        rod = size - blob
+        radius = max(0.0015, size * u(0.02, 0.05))
+        head = rng.choice(('sphere', 'box', 'capsule'))
+        centre = size / 2 - blob / 2
+        if head == 'sphere':
+            part = dict(kind='sphere', half=(blob / 2,) * 3, at=(0.0, 0.0, centre))
+        elif head == 'box':
+            part = dict(kind='box', half=(blob * u(0.4, 0.8) / 2, blob * u(0.1, 0.4) / 2,
+                                          blob / 2), at=(0.0, 0.0, centre))
+        else:
+            r = blob * u(0.25, 0.45)
+            part = dict(kind='capsule', radius=r, half_length=max(0.0, blob / 2 - r),
+                        at=(0.0, 0.0, centre))
+        return [dict(kind='cylinder', radius=radius, half_length=rod / 2,
+                     at=(0.0, 0.0, -size / 2 + rod / 2)), part]
+    raise ValueError(f'unknown shape family {family!r}; valid: {SHAPE_FAMILIES}')
+
+
+def _shape_colour(rng):
+    """Draw a shape's colour: a third whites and greys, the rest any hue."""
+    if rng.random() < 1 / 3:
+        grey = rng.uniform(0.35, 1.0)
+        return tuple(min(1.0, grey + rng.uniform(-0.04, 0.04)) for _ in range(3))
+    return _random_colour(rng, sat=(0.0, 0.9), val=(0.2, 1.0))[:3]
+
+
+def shape_scene_for(seed, index, aspect=4 / 3):
+    """Return the random scene of procedural-shape image `index` (pretraining, no YCB object).
+
+    The camera, surroundings, stand widths, lighting, noise and placements are drawn as in
+    scene version 2 (the far distance follows the shape's size as an object's does); the
+    object is a `shape`: {'family', 'size' (largest extent, m), 'parts' (pybullet
+    primitives in the body's frame, upright or lying or turned at random), 'bounds'
+    (its bounding box), 'label' (shape_label)}. Deterministic per (seed, index).
+    """
+    rng = random.Random(f'amph-shapes-{seed}-{index}')
+    family = SHAPE_FAMILIES[rng.randrange(len(SHAPE_FAMILIES))]
+    size = math.exp(rng.uniform(*(math.log(s) for s in SHAPE_SIZE_RANGE)))
+    rot = _shape_rotation(rng)
+    parts = []
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for part in _shape_parts(rng, family, size):
+        at = rot @ np.array(part['at'])
+        half = _part_extent(part, rot)
+        lo, hi = np.minimum(lo, at - half), np.maximum(hi, at + half)
+        parts.append(dict(part, at=tuple(float(v) for v in at),
+                          rotation=tuple(tuple(float(v) for v in row) for row in rot)))
+    shape = dict(family=family, size=size, parts=parts,
+                 bounds=(tuple(float(v) for v in lo), tuple(float(v) for v in hi)))
+    shape['label'] = shape_label(shape)
+    scene = _surroundings(rng)
+    scene.update(shape=shape, object_colour=_shape_colour(rng) + (1.0,),
+                 noise=rng.uniform(0.0, 6.0), noise_seed=rng.randrange(2 ** 31),
+                 stand_width=math.exp(rng.uniform(*(math.log(w) for w in STAND_RANGE))))
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    centre = (lo + hi) / 2
+    far = _farthest(size)
+    for draws in range(1, MAX_DRAWS + 1):
+        scene.update(_placement(rng, far))
+        inside, fraction = points_view_fraction(corners, centre, scene, aspect)
+        if inside and fraction >= MIN_IN_VIEW:
+            scene.update(draws=draws, in_view=round(fraction, 4))
+            return scene
+    raise ValueError(f'shape {index}: no plausible placement in {MAX_DRAWS} draws')
+
+
+def _quaternion(rot):
+    """Return the (x, y, z, w) quaternion of a rotation matrix."""
+    m = np.asarray(rot)
+    w = math.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    return (x, y, z, w)
+
+
+def _ellipsoid_mesh(half, subdivisions=2):
+    """Return (vertices, indices, normals) of an ellipsoid: a subdivided icosahedron."""
+    t = (1 + math.sqrt(5)) / 2
+    verts = [np.array(v, float) for v in (
+        (-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t),
+        (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1))]
+    verts = [v / np.linalg.norm(v) for v in verts]
+    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
+             (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
+             (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    for _ in range(subdivisions):
+        cache, new = {}, []
+
+        def mid(a, b):
+            key = (min(a, b), max(a, b))
+            if key not in cache:
+                v = verts[a] + verts[b]
+                verts.append(v / np.linalg.norm(v))
+                cache[key] = len(verts) - 1
+            return cache[key]
+        for a, b, c in faces:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        faces = new
+    unit = np.array(verts)
+    half = np.array(half, float)
+    normals = unit / half
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return (unit * half).tolist(), [i for f in faces for i in f], normals.tolist()
+
+
+def load_shape(world, shape):
+    """Put a shape_scene_for shape in `world` in place of its object (visual only).
+
+    The world's object is removed (no YCB object stays in the scene) and the shape's body
+    takes its slot, so render_scene poses, colours and stands it as it does an object.
+    """
+    import pybullet as pb
+    c = world.client
+    world.remove_object()
+    simple = [p for p in shape['parts'] if p['kind'] != 'ellipsoid']
+    if len(simple) != len(shape['parts']):  # an ellipsoid: one mesh
+        (part,) = shape['parts']
+        vertices, indices, normals = _ellipsoid_mesh(part['half'])
+        visual = pb.createVisualShape(
+            pb.GEOM_MESH, vertices=vertices, indices=indices, normals=normals,
+            visualFramePosition=part['at'],
+            visualFrameOrientation=_quaternion(part['rotation']), physicsClientId=c)
+    else:
+        kinds = {'box': pb.GEOM_BOX, 'sphere': pb.GEOM_SPHERE, 'cylinder': pb.GEOM_CYLINDER,
+                 'capsule': pb.GEOM_CAPSULE}
+        visual = pb.createVisualShapeArray(
+            shapeTypes=[kinds[p['kind']] for p in simple],
+            halfExtents=[list(p.get('half', (0.0, 0.0, 0.0))) for p in simple],
+            radii=[p.get('radius', p.get('half', (0.0,))[0]) for p in simple],
+            lengths=[2 * p.get('half_length', 0.0) for p in simple],
+            visualFramePositions=[list(p['at']) for p in simple],
+            visualFrameOrientations=[list(_quaternion(p['rotation'])) for p in simple],
+            physicsClientId=c)
+    world.object = pb.createMultiBody(0, -1, visual, basePosition=(0, 5, 1),
+                                      physicsClientId=c)
+    world.object_name = f'shape:{shape["family"]}'
+    world._object_meta = dict(bounds=[list(shape['bounds'][0]), list(shape['bounds'][1])],
+                              com=[0.0, 0.0, 0.0],
+                              extents=[h - lo for lo, h in zip(*shape['bounds'])])
+    return world.object
+
+
+def render_shapes(world, seed, indices, width=160, height=120):
+    """Yield (image, scene) of the procedural-shape scenes `indices` of `seed`."""
+    for index in indices:
+        scene = shape_scene_for(seed, index, aspect=width / height)
+        load_shape(world, scene['shape'])
+        yield render_scene(world, scene, width, height), scene
