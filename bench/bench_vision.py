@@ -26,6 +26,16 @@ recipe without looking at the held-out views: each object's images are split int
 wrong validation images per object summed over the folds (before the new object, at the end,
 the worst step, after a full retrain) and writes out/bench/vision_validate.json, with every
 wrong validation image (index into the pool in load order, fold, step). No speed.
+An --arch entry ARCH[:PREPROCESSING]@INIT starts the CNN's features as Recipe.init says:
+cnn@shapes from the backbone pretrained on procedural shapes (bench/pretrain_shapes.py),
+cnn@scratch (the default) at random; --epochs N trains every model of the run N epochs
+(the recipe's own otherwise), --feature-lr F sets Recipe.feature_lr (the feature layers'
+share of the learning rate) for every model of the run, --backbone FILE is the backbone of
+the @shapes entries (the shipped one otherwise) and --tag T names the validation file
+vision_validate_T.json:
+
+    python bench/bench_vision.py --data D --validate 4 --arch cnn cnn@shapes --tag shapes
+
 --colour-jitter X trains with trainer.COLOUR_JITTER = X (the per-colour lighting jitter), to
 measure it against the default in separate runs with the same folds and seed.
 """
@@ -136,8 +146,12 @@ def calibration_report(model, xt, yt, threshold=0.6):
     return out
 
 
-def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
-    """Train on six objects, add the new object `step` at a time; return the curve."""
+def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_lr=None):
+    """Train on six objects, add the new object `step` at a time; return the curve.
+
+    `arch` may name the features' start: 'cnn@shapes' (Recipe.init). `epochs` and
+    `feature_lr`: the recipe's for both trainings (None: the recipe's own).
+    """
     import torch
 
     from amph_perception.vision.trainer import (adapt, adapt_recipe_for, recipe_for,
@@ -145,8 +159,14 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed):
     torch.set_num_threads(1)
     base_mask = objs != NEW_OBJECT
     new_idx = np.flatnonzero(~base_mask)
+    arch, _, init = arch.partition('@')
     recipe = recipe_for(arch)
     recipe.seed = seed
+    recipe.init = init or recipe.init
+    if epochs:
+        recipe.epochs = epochs
+    if feature_lr is not None:
+        recipe.feature_lr = feature_lr
     t0 = time.perf_counter()
     if arch == 'paper_mlp':
         model = train_paper(x[base_mask], y[base_mask], recipe).model
@@ -214,6 +234,21 @@ def goals(curve):
     }
 
 
+def parse_spec(spec):
+    """Return (spec, arch, preprocessing) of an --arch entry ARCH[:PREPROCESSING][@INIT].
+
+    An @INIT (Recipe.init, e.g. 'cnn@shapes') stays on the arch ('cnn@shapes'), which
+    experiment() reads; the preprocessing is '' for the current one.
+    """
+    from amph_perception.vision.pretrain import INITS
+    base, at, init = spec.partition('@')
+    arch, _, prep = base.partition(':')
+    if at and init not in INITS:
+        raise SystemExit(f'bench_vision: {spec}: unknown init {init!r} '
+                         f'(known: {", ".join(INITS)})')
+    return spec, arch + (at + init), prep
+
+
 def validate(args, specs, objects, inputs, y_all):
     """Run the experiment on K folds of the training pool; return the summed wrong counts.
 
@@ -237,7 +272,8 @@ def validate(args, specs, objects, inputs, y_all):
             val = np.flatnonzero(fold_of == k)
             print(f'{spec}: validation fold {k + 1}/{args.validate}', flush=True)
             curve = experiment(arch, x_all[train], y_all[train], objs[train], x_all[val],
-                               y_all[val], objs[val], args.step, args.seed)
+                               y_all[val], objs[val], args.step, args.seed, args.epochs,
+                               args.feature_lr)
             steps = [s['objects'] for s in curve['steps']]
             # Every wrong validation image, as an index into the pool (load order).
             evals = [(f'+{s["new_examples"]}', s['objects']) for s in curve['steps']]
@@ -285,6 +321,7 @@ def _child(task, arch, payload, queue):
     if 'tap_first' in payload:  # the GraspCNN option, for comparisons in one run
         from amph_perception.vision import models
         models.TAP_FIRST = bool(payload['tap_first'])
+    arch, _, init = arch.partition('@')
     data = np.load(payload['npz'])
     prep = payload.get('preprocessing') or PREPROCESSING
     channels = channels_of(prep) if arch == 'cnn' else 3
@@ -314,7 +351,8 @@ def _child(task, arch, payload, queue):
         recipe = recipe_for(arch)
         if payload.get('recipe') == 'previous':
             _previous_recipe(recipe)
-        recipe.epochs = payload.get('epochs', recipe.epochs)
+        recipe.epochs = payload.get('epochs') or recipe.epochs
+        recipe.init = init or recipe.init
         t0, c0 = time.perf_counter(), time.thread_time()
         train_default(x, y, recipe, holdout=0.25)  # the trainer node's FULL retrain
         out = {'seconds': time.perf_counter() - t0, 'thread_cpu_s': time.thread_time() - c0,
@@ -468,8 +506,20 @@ def main(argv=None):
                         help='montage of the wrong held-out images of the default model')
     parser.add_argument('--colour-jitter', type=float, default=None,
                         help='trainer.COLOUR_JITTER for this run (an option to measure)')
+    parser.add_argument('--epochs', type=int, default=None,
+                        help='epochs of every training in this run (default: the recipe\'s)')
+    parser.add_argument('--feature-lr', type=float, default=None,
+                        help='Recipe.feature_lr of every training (the features\' share of lr)')
+    parser.add_argument('--backbone', default=None,
+                        help='the backbone file of @shapes entries (default: the shipped one)')
+    parser.add_argument('--tag', default='',
+                        help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)
     from amph_common import GRASPS
+    if args.backbone:
+        from amph_perception.vision import pretrain
+        backbone = os.path.abspath(args.backbone)
+        pretrain.default_backbone_path = lambda: backbone
     if args.colour_jitter is not None:
         from amph_perception.vision import trainer
         trainer.COLOUR_JITTER = args.colour_jitter
@@ -485,7 +535,7 @@ def main(argv=None):
     objs, objt = np.array(objects), np.array(t_objects)
     y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[o]) for o in objs])
     yt = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[o]) for o in objt])
-    specs = [(spec,) + tuple(spec.partition(':')[::2]) for spec in args.arch]
+    specs = [parse_spec(spec) for spec in args.arch]
     for _spec, _arch, prep in specs:
         check_preprocessing(prep or PREPROCESSING)
     inputs = {}
@@ -498,7 +548,9 @@ def main(argv=None):
                   'validation': validate(args, specs, objects, {
                       s[0]: inputs[s[2] or PREPROCESSING][0] for s in specs}, y)}
         result['machine']['load_average_at_end'] = os.getloadavg()
-        write_json(result, os.path.join(os.path.dirname(args.out), 'vision_validate.json'))
+        name = f'vision_validate_{args.tag}.json' if args.tag else 'vision_validate.json'
+        result.update(epochs=args.epochs, feature_lr=args.feature_lr, backbone=args.backbone)
+        write_json(result, os.path.join(os.path.dirname(args.out), name))
         return 0
     x, xt = inputs[PREPROCESSING]
     # Banana examples in a fixed random order (the order the wearer would show them).
@@ -522,14 +574,14 @@ def main(argv=None):
         print(f'{spec}: adaptation experiment', flush=True)
         px, pxt = inputs[prep or PREPROCESSING]
         result['models'][spec] = experiment(arch, px, y, objs, pxt, yt, objt, args.step,
-                                            args.seed)
+                                            args.seed, args.epochs, args.feature_lr)
         result['models'][spec]['preprocessing'] = prep or PREPROCESSING
     # One file per run: two runs at once must not share (and delete) each other's inputs.
     npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{os.getpid()}.npz')
     os.makedirs(os.path.dirname(npz), exist_ok=True)
     np.savez(npz, x=x, y=y, frame=images[0])
     for spec, arch, prep in specs:
-        if prep and not args.speed_all:
+        if (prep or '@' in arch) and not args.speed_all:
             continue
         spec_npz = npz
         if prep and prep != PREPROCESSING:
@@ -543,13 +595,13 @@ def main(argv=None):
         sp = result['speed'][spec] = {
             'preprocessing': prep or PREPROCESSING,
             'inference_1_thread': run('infer', frames=300),
-            'full_retrain_1_thread': run('train'),
+            'full_retrain_1_thread': run('train', epochs=args.epochs),
             'fast_adapt_1_thread': run('adapt', newest=args.step)}
         if arch == 'cnn':  # the mirror view is a batch of 2: its cost against 1 image
             sp['inference_1_thread_no_flip'] = run('infer', frames=300, no_flip=True)
         if not prep:
             sp['full_retrain_1_thread_previous'] = run('train', recipe='previous')
-            sp['full_retrain_2_threads'] = run('train', threads=2)
+            sp['full_retrain_2_threads'] = run('train', threads=2, epochs=args.epochs)
         if spec_npz != npz:
             os.unlink(spec_npz)
     result['speed']['idle_process'] = measure('idle', 'cnn', {'npz': npz, 'threads': 1})

@@ -25,6 +25,7 @@ from amph_perception.vision.calibration import (expected_calibration_error, fit_
                                                 posteriors_from_logits)
 from amph_perception.vision.classifier import logits_of, posteriors_of
 from amph_perception.vision.models import build_model
+from amph_perception.vision.pretrain import start_features
 
 
 @dataclass
@@ -43,6 +44,12 @@ class Recipe:
     #: or every example the same (False). With two objects sharing a grasp (spoon and banana,
     #: tripod) balancing grasps halves each spoon view's weight against a dice view's.
     class_weights: bool = True
+    #: How a CNN's features start: 'scratch' (random) or 'shapes' (pretrained on procedural
+    #: shapes, pretrain.py; a missing or corrupt file warns and starts from scratch).
+    init: str = 'scratch'
+    #: The feature layers' learning rate as a fraction of lr (1: one rate for all; below 1
+    #: keeps more of a pretrained start, init='shapes').
+    feature_lr: float = 1.0
 
 
 @dataclass
@@ -193,10 +200,17 @@ def fit(model, inputs, labels, recipe, progress=None):
         raise ValueError('no training examples')
     torch.manual_seed(recipe.seed)
     gen = torch.Generator().manual_seed(recipe.seed)
-    opt = torch.optim.AdamW(model.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
+    params, max_lr = model.parameters(), recipe.lr
+    if recipe.feature_lr != 1.0 and hasattr(model, 'features'):
+        feats = list(model.features.parameters())
+        own = {id(p) for p in feats}
+        params = [{'params': feats, 'lr': recipe.lr * recipe.feature_lr},
+                  {'params': [p for p in model.parameters() if id(p) not in own]}]
+        max_lr = [recipe.lr * recipe.feature_lr, recipe.lr]
+    opt = torch.optim.AdamW(params, lr=recipe.lr, weight_decay=recipe.weight_decay)
     steps_per_epoch = max(1, math.ceil(len(x) / recipe.batch_size))
     sched = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=recipe.lr, total_steps=recipe.epochs * steps_per_epoch, pct_start=0.2)
+        opt, max_lr=max_lr, total_steps=recipe.epochs * steps_per_epoch, pct_start=0.2)
     # Class weights (recipe.class_weights) balance the loss over the grasps present.
     weights = None
     if recipe.class_weights:
@@ -315,6 +329,7 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
         train_idx, test_idx = np.arange(len(labels)), np.zeros(0, np.int64)
     torch.manual_seed(recipe.seed)
     model = build_model(recipe.architecture, inputs.shape[1])
+    initialised = start_features(model, recipe.init)
     history = fit(model, inputs[train_idx], labels[train_idx], recipe, progress)
     if len(test_idx):
         cal = calibrate(model, inputs[test_idx], labels[test_idx], 'held-out split')
@@ -325,6 +340,7 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
     metrics['calibration'] = cal
     metrics.update({'protocol': 'default', 'recipe': asdict(recipe),
                     'n_train': int(len(train_idx)), 'n_test': int(len(test_idx)),
+                    'features_from': 'shapes' if initialised else 'scratch',
                     'final_loss': history[-1], 'train_s': time.perf_counter() - start})
     return TrainResult(model, recipe.architecture, metrics)
 
@@ -348,6 +364,7 @@ def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
                 progress(fold * epochs + epoch, folds * epochs, loss)
         torch.manual_seed(fold_recipe.seed)
         model = build_model(recipe.architecture, inputs.shape[1])
+        start_features(model, recipe.init)
         fit(model, inputs[tr], labels[tr], fold_recipe, fold_progress)
         val = evaluate(model, inputs[va], labels[va])['accuracy']
         fold_scores.append(val)
