@@ -37,7 +37,7 @@ from amph_language.dcg import load_corpus
 from amph_language.nlu import Understander
 from amph_language.parser import normalise
 from amph_language.speech import (add_noise, KWS_THRESHOLDS, SpeechRecognizer,
-                                  VERIFY_THRESHOLDS, VOICE_HEADS)
+                                  VERIFY_THRESHOLDS, VOICE_CORRECTIONS, VOICE_HEADS)
 from amph_language.synth import synthesise as _synthesise
 from benchlib import machine, save_figure, write_json
 
@@ -584,6 +584,19 @@ def baseline_summary(rows, oog):
                                                  for o in outs)}
 
 
+def named_options(options):
+    """Return SpeechRecognizer options with the named values of --recognizer filled in.
+
+    "heads": "voice" -> speech.VOICE_HEADS, "corrections": "voice" -> VOICE_CORRECTIONS.
+    """
+    options = dict(options)
+    if options.get('heads') == 'voice':
+        options['heads'] = VOICE_HEADS
+    if options.get('corrections') == 'voice':
+        options['corrections'] = VOICE_CORRECTIONS
+    return options
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='3 utterances per sentence')
@@ -599,7 +612,8 @@ def main(argv=None):
     ap.add_argument('--recognizer', default='{}', metavar='JSON',
                     help='options of the recogniser under test, e.g. \'{"retry_empty": true}\','
                          ' \'{"pronunciations": "pronunciations.txt"}\', \'{"heads": "voice"}\''
-                         ' (speech.VOICE_HEADS), \'{"accept": "nlu"}\' (act only on what the '
+                         ' (speech.VOICE_HEADS), \'{"corrections": "voice"}\' (speech.'
+                         'VOICE_CORRECTIONS), \'{"accept": "nlu"}\' (act only on what the '
                          'NLU grounds), \'{"min_keyword_s": 0}\', \'{"max_rival": 0.15}\' '
                          '(deciding-word confidence), \'{"rival_retry": false}\': the '
                          'alternatives src/amph_language/README.md lists as measured')
@@ -647,8 +661,7 @@ def main(argv=None):
             raise ValueError('not a JSON object')
     except ValueError as exc:
         ap.error(f'--recognizer: expected a JSON object of SpeechRecognizer options ({exc})')
-    if options.get('heads') == 'voice':
-        options['heads'] = VOICE_HEADS
+    options = named_options(options)
     if options.get('accept') == 'nlu':          # act only on text the NLU grounds
         options['accept'] = lambda text: nlu.understand(text).action is not None
     rec = SpeechRecognizer(keyword='hand', garbage=GARBAGE if args.garbage else None,

@@ -54,7 +54,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     info = machine()
     options = {'a': json.loads(args.a), 'b': json.loads(args.b)}
-    recognisers = {k: SpeechRecognizer(**v) for k, v in options.items()}
+    recognisers = {k: SpeechRecognizer(**bench_language.named_options(v))
+                   for k, v in options.items()}
     audio = list(utterances(bench_language.CONDITIONS[:args.conditions], args.other))
     seconds = 2 * sum(len(a) for _, a in audio) / RATE
     cpu = dict.fromkeys(recognisers, 0.0)

@@ -20,8 +20,10 @@ grammar search forces the keyword onto the start of any speech, ordinary sentenc
 (the spotter alone, on whole utterances, missed "hand" too often: the grammar still finds
 it). A partial path after the keyword is decoded again with stronger dither, with more
 Gaussians per frame, then with pocketsphinx's default language weight and insertion
-penalty (RETRY); this was chosen on espeak-ng voices
-disjoint from the benchmark's held-out ones (bench/bench_language.py --set tuning).
+penalty (RETRY); an utterance without any path is decoded again with the first of them
+(RETRY_EMPTY). The voice grammar names a grasp type's noun (grasp, grip) and a number's
+(finger) (VOICE_HEADS). This was chosen on espeak-ng voices disjoint from the benchmark's
+held-out ones (bench/bench_language.py --set tuning).
 A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
 rival in the decode's word lattice (another command word at the same time, of posterior
 >= MAX_RIVAL) is not acted on: it is decoded again like a partial path, and turned away
@@ -51,6 +53,15 @@ RATE = 16000
 #: stronger dither, more Gaussians per frame, then pocketsphinx's default lw/wip.
 RETRY = ({'dither': 60.0}, {'topn': 8}, {'lw': 6.5, 'wip': 0.65})
 
+#: An utterance in which the search found no path at all is decoded again with the first
+#: RETRY_EMPTY decoders of RETRY (SpeechRecognizer retry_empty; 0 = never), chosen on the
+#: tuning voices with utterance verification and VOICE_HEADS on (bench_language.py --set
+#: tuning): the first (dither 60) gave 6 more right commands of 370 (17 path-less -> 10),
+#: no wrong, out-of-grammar or new other-speech action; two or all three gave 6 / 8 more,
+#: decoded everyday speech at 8.0x / 6.8x real time against 10.8x (thread CPU), and all
+#: three acted on one more everyday sentence (see the package README).
+RETRY_EMPTY = 1
+
 #: A keyword shorter than this (seconds) was forced onto other speech (tuning voices: 0.2
 #: until the other-speech sets; 0.28 kept every command and turned away 11 of the 16
 #: enrollment-script sentences acted on with 0.2; a spoken "hand" lasted >= 0.32 s).
@@ -58,13 +69,23 @@ MIN_KEYWORD_S = 0.28
 
 #: Head words the voice grammar allows where the parser's grammar allows any noun (see
 #: make_jsgf's heads): a grasp type names a grasp or grip, a number a finger count, and
-#: "one" only follows a determiner ("that one").
+#: "one" only follows a determiner ("that one"). The default (SpeechRecognizer heads) since
+#: utterance verification guards: before it, one new wrong action (bench_language.py --set
+#: tuning); with it, 3 more right commands and 4 fewer everyday sentences acted on.
 VOICE_HEADS = {
     'NP -> DT JJ NN': {2: ('grasp', 'grip')}, 'NP -> JJ NN': {1: ('grasp', 'grip')},
     'NP -> DT ADJP NN': {2: ('grasp', 'grip')}, 'NP -> ADJP NN': {1: ('grasp', 'grip')},
     'ADJP -> CD NN': {1: ('finger',)}, 'NP -> DT NN': {1: ('hand', 'fingers', 'one')},
     'NP -> NN': {0: ('hand', 'fingers')},
 }
+
+#: What may come before a verb phrase or a bare noun phrase by voice (SpeechRecognizer
+#: corrections): the parser's INTJ is "no", "please" or "not" + any noun phrase, and the
+#: grammar search forced everyday speech onto the odd ones ("Hand, I think it is going to
+#: rain today" heard as "hand not finger the cylindrical grip" and "hand please the
+#: cylindrical grip"). Every such sentence of the corpus begins with one of these.
+VOICE_CORRECTIONS = {'S -> INTJ VP': ('no', 'please', 'not that one'),
+                     'S -> INTJ NP': ('no', 'not that one')}
 
 #: The words that decide the command, and what each decides: a word deciding another value
 #: in the same place of the lattice is a rival command ("open" and "release" both open the
@@ -198,6 +219,35 @@ def add_noise(audio, snr_db, rng=None, kind='white'):
     return np.clip(np.round(x + noise), -32768, 32767).astype(np.int16)
 
 
+def restrict_first(jsgf, rules):
+    """Return `jsgf` (make_jsgf's text) with the first symbol of some rules spelt out.
+
+    rules: {'LHS -> A B': phrases}: in the rule of LHS, the alternative "<A> <B>" becomes
+    "(phrase | ...) <B>", each phrase a sequence of words (VOICE_CORRECTIONS). ValueError
+    when the grammar has no such alternative or a phrase holds no words.
+    """
+    lines = jsgf.splitlines()
+    for rule, phrases in rules.items():
+        lhs, rhs = (part.split() for part in rule.split('->'))
+        alt = '(' + ' '.join(f'<{_jsgf_name(s)}>' for s in rhs) + ')'
+        if len(lhs) != 1 or not phrases or not all(p.split() for p in phrases):
+            raise ValueError(f'cannot restrict {rule!r} to {phrases!r}')
+        head = f'<{_jsgf_name(lhs[0])}> = '
+        at = [i for i, line in enumerate(lines) if line.startswith(head)
+              and (f' {alt} ' in line or f' {alt};' in line or f'= {alt}' in line)]
+        if not at:
+            raise ValueError(f'no alternative {rule!r} in the grammar')
+        words = ' | '.join(' '.join(p.split()) for p in phrases)
+        rest = ' '.join(f'<{_jsgf_name(s)}>' for s in rhs[1:])
+        spelt = f'({words})' + (f' {rest}' if rest else '')
+        lines[at[0]] = lines[at[0]].replace(alt, f'({spelt})', 1)
+    return '\n'.join(lines) + '\n'
+
+
+def _jsgf_name(symbol):
+    return re.sub(r'[^A-Za-z0-9_]', '_', symbol)
+
+
 def force_align(d, audio, text, cmn=None):
     """Force-align `text` (words) to int16 `audio` with the aligning Decoder `d`.
 
@@ -295,11 +345,12 @@ class SpeechRecognizer:
 
     def __init__(self, keyword='hand', grammar=None, dither=20.0, wip=0.01, lw=10.0,
                  garbage=None, bare=('stop',), retry=RETRY, check_alignment=True,
-                 retry_empty=False, accept=None, pronunciations=None, min_keyword_s=MIN_KEYWORD_S,
-                 heads=None, max_rival=MAX_RIVAL, rival_retry=True, rival_align=False,
+                 retry_empty=RETRY_EMPTY, accept=None, pronunciations=None,
+                 min_keyword_s=MIN_KEYWORD_S, heads=VOICE_HEADS, max_rival=MAX_RIVAL,
+                 rival_retry=True, rival_align=False,
                  mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
                  kws_margin_s=KWS_MARGIN_S, verify_threshold=VERIFY_THRESHOLD,
-                 verify_ds=VERIFY_DS, **options):
+                 verify_ds=VERIFY_DS, corrections=None, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -317,7 +368,9 @@ class SpeechRecognizer:
         the audio (see aligns); False skips the check.
         retry_empty: also retry when the search found no path at all (with the keyword
         required, other speech then still needs the keyword's path to be accepted); True =
-        with every decoder of `retry`, a number n = with the first n of them only.
+        with every decoder of `retry`, a number n = with the first n of them only, 0 or
+        False = never (the default before utterance verification). RETRY_EMPTY (1) was
+        chosen on the tuning voices with verification on.
         accept: optional callable(text) -> bool, e.g. whether the NLU grounds the text to a
         command; text it refuses is not accepted and the utterance is retried like a
         partial path (None = every parsed hypothesis is accepted).
@@ -327,8 +380,9 @@ class SpeechRecognizer:
         spoken "hand" took 0.3-0.45 s; bench_language.py --set tuning). 0 = no check.
         MIN_KEYWORD_S 0.28 (was 0.2) was chosen on the tuning voices with the ordinary
         sentences of bench_language.py --kws-sweep (OTHER_SPEECH, the enrollment script).
-        heads: restrict the voice grammar's nouns, e.g. VOICE_HEADS (see make_jsgf; None =
-        every noun the parser's grammar allows).
+        heads: restrict the voice grammar's nouns (default VOICE_HEADS, see make_jsgf;
+        None = every noun the parser's grammar allows, the default before utterance
+        verification).
         max_rival: a command whose deciding word (DECIDING: grasp type, open/close, stop,
         power down) has a rival in the lattice (a word deciding something else at the same
         time, see rivals) of posterior >= max_rival is not acted on (reason "low
@@ -366,6 +420,9 @@ class SpeechRecognizer:
         Ordinary speech the grammar search forced onto a command scores low, with a spoken
         "hand" in it too. None = no such check. VERIFY_THRESHOLD was chosen on the tuning
         voices (bench_language.py --set tuning --verify-sweep); see the package README.
+        corrections: what the voice grammar allows before a verb phrase or a bare noun
+        phrase, e.g. VOICE_CORRECTIONS ({'S -> INTJ NP': ('no', 'not that one'), ...}, see
+        restrict_first); None = every interjection the parser's grammar allows.
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -389,6 +446,8 @@ class SpeechRecognizer:
         words = set(self.grammar.words()) | set(self.keyword.split()) | set(self.garbage)
         self.jsgf = make_jsgf(self.grammar, self.keyword, required=True,
                               garbage=self.garbage, bare=bare, heads=heads)
+        if corrections:
+            self.jsgf = restrict_first(self.jsgf, corrections)
         self.last_seg = []
         self.last_cmn = None
         self._last_text = ''
@@ -600,7 +659,9 @@ class SpeechRecognizer:
         path) is decoded again with each of `retry` (stronger dither, more Gaussians
         per frame, then lw 6.5 / wip 0.65): the grammar search is brittle; a miss is safe
         to retry, only an accepted command is acted on. Paths without the keyword are not
-        retried (that would let other speech through).
+        retried (that would let other speech through); an utterance without any path is
+        decoded again with the first `retry_empty` of them (what they find is verified like
+        any command).
         """
         audio = np.ascontiguousarray(audio, dtype=np.int16)
         t0 = time.perf_counter()

@@ -20,7 +20,7 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import Int16MultiArray, String
 
 from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_RIVAL, RATE,
-                                  SpeechRecognizer, VERIFY_THRESHOLD)
+                                  RETRY_EMPTY, SpeechRecognizer, VERIFY_THRESHOLD)
 
 
 class SpeechNode(Node):
@@ -57,6 +57,10 @@ class SpeechNode(Node):
         self.declare_parameter('verify_threshold', float(VERIFY_THRESHOLD or 0.0), d(
             description='the verification score (log units per 10 ms frame, command words '
                         'against the phone loop) a command needs when verify is true'))
+        self.declare_parameter('retry_empty', int(RETRY_EMPTY), d(
+            description='an utterance in which the search found no path at all is decoded '
+                        'again with this many of the retry decoders (what they find is '
+                        'verified like any command); 0 = never'))
         self.declare_parameter('mllr', '', d(
             description='the wearer\'s speaker transform (sphinx MLLR file written by '
                         '`ros2 run amph_language enroll`); empty = none. A missing or '
@@ -68,7 +72,8 @@ class SpeechNode(Node):
         options = dict(keyword=self.get_parameter('keyword').value,
                        max_rival=self._check_threshold('max_rival'),
                        kws_threshold=self._check_threshold('kws_threshold'),
-                       verify_threshold=self._verify_threshold())
+                       verify_threshold=self._verify_threshold(),
+                       retry_empty=self._retry_empty())
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''
         if mllr:
@@ -124,6 +129,14 @@ class SpeechNode(Node):
         """Return the verification threshold (any finite score), None when verify is false."""
         value = self._finite_parameter('verify_threshold', 'verify:=false')
         return value if self.get_parameter('verify').value else None
+
+    def _retry_empty(self):
+        """Return the retry_empty parameter (a whole number >= 0)."""
+        value = self.get_parameter('retry_empty').value
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f'parameter retry_empty must be a whole number >= 0 (0 = never '
+                             f'retry a path-less utterance), not {value!r}')
+        return value
 
     def _open_microphone(self):
         try:

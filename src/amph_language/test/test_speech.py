@@ -7,8 +7,8 @@ import soundfile
 from amph_language.nlu import Understander
 from amph_language.speech import (AudioError, DECIDING, Endpointer, KWS_THRESHOLD, load_wav,
                                   MIN_KEYWORD_S, PRONUNCIATIONS, RATE, read_htk_lattice,
-                                  rivals, SpeechRecognizer, to_mono_16k, VERIFY_THRESHOLD,
-                                  VOICE_HEADS)
+                                  RETRY_EMPTY, rivals, SpeechRecognizer, to_mono_16k,
+                                  VERIFY_THRESHOLD, VOICE_HEADS)
 from amph_language.synth import synthesise
 
 
@@ -136,11 +136,17 @@ def test_a_partial_path_is_decoded_again(monkeypatch):
     assert result.accepted and result.text == 'perform a pinch grasp'
     assert len(seen) == 3 and seen[1][0] > 2 * seen[0][0] > 0
     assert seen[1][1] is rec.decoder and seen[2][1] is rec.retry[1][1]
-    # nothing at all, or a path without the keyword: not retried (other speech stays out)
-    for first in ['', 'open hand']:
+    # a path without the keyword: not retried (other speech stays out)
+    seen.clear()
+    monkeypatch.setattr(rec, '_decode', decoding(['open hand', 'hand open hand', 'hand stop']))
+    assert not rec.recognize(audio).accepted and len(seen) == 1
+    # nothing at all: decoded again with the first retry_empty retries only (default 1)
+    assert rec.retry_empty == RETRY_EMPTY == 1
+    for retry_empty, decodes in [(0, 1), (1, 2), (2, 3)]:
         seen.clear()
-        monkeypatch.setattr(rec, '_decode', decoding([first, 'hand open hand', 'hand stop']))
-        assert not rec.recognize(audio).accepted and len(seen) == 1
+        monkeypatch.setattr(rec, 'retry_empty', retry_empty)
+        monkeypatch.setattr(rec, '_decode', decoding(['', '', '']))
+        assert not rec.recognize(audio).accepted and len(seen) == decodes
     seen.clear()
     monkeypatch.setattr(rec, 'retry', [])
     monkeypatch.setattr(rec, '_decode', decoding(['hand perform a', 'hand stop']))
@@ -410,9 +416,10 @@ def test_keyword_spotter_turns_ordinary_speech_away_and_passes_a_command():
     # grasp); pocketsphinx's keyphrase search finds no 'hand' in that keyword's audio
     spoken = synthesise("The meeting was moved to three o'clock on Friday", 'en-us', 130)
     plain = SpeechRecognizer(keyword='hand', kws_threshold=None, min_keyword_s=0.2,
-                             verify_threshold=None)
+                             verify_threshold=None, heads=None, retry_empty=0)
     assert plain.recognize(spoken).accepted
-    rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2, verify_threshold=None)
+    rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2, verify_threshold=None,
+                           heads=None, retry_empty=0)
     assert rec.kws_threshold == KWS_THRESHOLD is not None
     result = rec.recognize(spoken)
     assert not result.accepted and not result.keyword
@@ -445,16 +452,19 @@ def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, nlu):
     # espeak-ng en-us 160, clean: the keyword is really there ("... a hand ..."), the spotter
     # confirms it, and the grammar search forces the rest onto "release two grip fingers"
     # (open): the recogniser without verification acts on it (as the shipped one did in the
-    # held-out bench); its words fit the audio far worse than a phone loop does
+    # held-out bench, every noun in its grammar); its words fit the audio far worse than a
+    # phone loop does
     spoken = synthesise('Give me a hand with these heavy boxes please', 'en-us', 160)
-    plain = SpeechRecognizer(keyword='hand', verify_threshold=None)
+    plain = SpeechRecognizer(keyword='hand', verify_threshold=None, heads=None, retry_empty=0)
     heard = plain.recognize(spoken)
     assert heard.accepted and heard.verify is None, heard
     assert nlu.understand(heard.text).action is not None, heard
     off_score = plain.verification_score(text=heard.heard)
     assert off_score is not None and off_score < VERIFY_THRESHOLD
     assert rec.verify_threshold == VERIFY_THRESHOLD is not None
-    result = rec.recognize(spoken)
+    assert not rec.recognize(spoken).accepted                      # the defaults
+    checked = SpeechRecognizer(keyword='hand', heads=None, retry_empty=0)
+    result = checked.recognize(spoken)
     assert not result.accepted and result.text == '', result
     assert result.reason.startswith('not verified'), result
     assert result.verify is not None and result.verify < VERIFY_THRESHOLD

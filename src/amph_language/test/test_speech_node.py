@@ -103,7 +103,20 @@ def test_max_rival_zero_turns_the_check_off():
         node = SpeechNode(context=context, parameter_overrides=[
             Parameter('source', value='topic'), Parameter('max_rival', value=0.0)])
         assert node.recognizer.max_rival is None
+        assert node.recognizer.retry_empty == 1   # the default: path-less utterances retried
         node.destroy_node()
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic'), Parameter('retry_empty', value=0)])
+        assert node.recognizer.retry_empty == 0
+        node.destroy_node()
+        try:
+            node = SpeechNode(context=context, parameter_overrides=[
+                Parameter('source', value='topic'), Parameter('retry_empty', value=-1)])
+        except ValueError as exc:
+            assert 'retry_empty' in str(exc)
+        else:
+            node.destroy_node()
+            raise AssertionError('retry_empty=-1 accepted')
     finally:
         rclpy.shutdown(context=context)
 
