@@ -104,7 +104,8 @@ def test_unknown_init_and_the_mlp_are_refused():
         pretrain.start_features(build_model('cnn'), 'imagenet')
     with pytest.raises(ValueError, match='needs a CNN'):
         pretrain.start_features(build_model('paper_mlp'), 'shapes')
-    assert recipe_for('cnn').init == 'scratch'
+    assert recipe_for('cnn').init == 'shapes' and recipe_for('paper_mlp').init == 'scratch'
+    assert Recipe().init == 'scratch'
 
 
 def _data():
@@ -156,3 +157,19 @@ def test_feature_lr_scales_the_feature_layers_learning_rate():
     free = build_model('cnn')
     fit(free, x, y, Recipe('cnn', epochs=1, batch_size=8))
     assert not torch.equal(free.features[0].weight, start['features.0.weight'])
+
+
+def test_a_three_channel_cnn_starts_from_scratch_without_a_warning():
+    from amph_perception.vision.preprocess import EXPOSURE_PREPROCESSING
+    objects = ('013_apple', '062_dice')
+    images, names = synthetic.make_set(6, 1, objects, size=(160, 120))
+    y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[n]) for n in names])
+    x = preprocess_batch(images, EXPOSURE_PREPROCESSING)
+    assert x.shape[1] == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', pretrain.BackboneWarning)
+        result = train_default(x, y, Recipe('cnn', epochs=1, batch_size=8, init='shapes'),
+                               holdout=0)
+    assert result.metrics['features_from'] == 'scratch'
+    assert pretrain.init_for('shapes', 6) == 'shapes' and pretrain.init_for('scratch', 6) == (
+        'scratch')

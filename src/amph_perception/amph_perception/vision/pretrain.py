@@ -25,6 +25,9 @@ INITS = ('scratch', 'shapes')
 BACKBONE_FILE = 'shapes_backbone.safetensors'
 #: The header key of the backbone's metadata.
 META_KEY = 'amph_backbone'
+#: The input channels of the shipped backbone (the 6-channel exposure-1-centre input): a
+#: CNN on another preprocessing (3 channels) starts from scratch (init_for).
+BACKBONE_CHANNELS = 6
 
 
 class BackboneWarning(UserWarning):
@@ -114,6 +117,11 @@ def load_features(model, path=None):
     return meta
 
 
+def init_for(init, in_channels):
+    """Return the init a CNN with `in_channels` inputs gets: 'shapes' only for 6 channels."""
+    return 'scratch' if init == 'shapes' and in_channels != BACKBONE_CHANNELS else init
+
+
 def start_features(model, init, path=None):
     """Start `model`'s features as `init` says; return True if the backbone was loaded.
 
@@ -145,6 +153,7 @@ def pretrain(inputs, labels, num_classes, epochs=8, seed=0, progress=None):
     from amph_perception.vision.trainer import fit, recipe_for
     recipe = recipe_for('cnn')
     recipe.epochs, recipe.seed, recipe.class_weights = int(epochs), int(seed), False
+    recipe.init = 'scratch'  # (fit trains the model it is given; said for the record)
     torch.manual_seed(recipe.seed)
     model = GraspCNN(num_classes=int(num_classes), in_channels=int(inputs.shape[1]))
     history = fit(model, inputs, labels, recipe, progress)

@@ -25,7 +25,7 @@ from amph_perception.vision.calibration import (expected_calibration_error, fit_
                                                 posteriors_from_logits)
 from amph_perception.vision.classifier import logits_of, posteriors_of
 from amph_perception.vision.models import build_model
-from amph_perception.vision.pretrain import start_features
+from amph_perception.vision.pretrain import init_for, start_features
 
 
 @dataclass
@@ -45,7 +45,8 @@ class Recipe:
     #: tripod) balancing grasps halves each spoon view's weight against a dice view's.
     class_weights: bool = True
     #: How a CNN's features start: 'scratch' (random) or 'shapes' (pretrained on procedural
-    #: shapes, pretrain.py; a missing or corrupt file warns and starts from scratch).
+    #: shapes, pretrain.py; a missing or corrupt file warns and starts from scratch; a
+    #: 3-channel preprocessing has no backbone and starts from scratch).
     init: str = 'scratch'
     #: The feature layers' learning rate as a fraction of lr (1: one rate for all; below 1
     #: keeps more of a pretrained start, init='shapes').
@@ -70,8 +71,22 @@ class AdaptRecipe:
 #: objects got 30 of 840 wrong (spoon 11, dice 15) against 46 (spoon 31, dice 12) with the
 #: grasps balanced; the six-object model and adaptation are unchanged (six grasps of one
 #: object each weigh the same either way; adapt() keeps its own class weights).
+#: The CNN's features start from the backbone pretrained on procedural shapes (init
+#: 'shapes', pretrain.py; no YCB object in it; Recipe(init='scratch') is the old start). On
+#: 4 validation folds of the scene-version-2 pool, wrong of 840 at the end of adaptation /
+#: after a full retrain, seeds 0 and 1: 37 / 22 and 44 / 26 against 46 / 30 and 50 / 31
+#: from scratch (dice + spoon 22 / 19 and 21 / 20 against 33 / 26 and 34 / 27; the
+#: six-object model's 21 and 21 against 35 and 37), load 4-7. A backbone pretrained 12
+#: epochs instead of 30 (15 % of its shape classes right against 24 %) gained less (34 / 31,
+#: seed 0), and 30 epochs of grasp training from it lost the gain (47 / 32): the recipe
+#: keeps 40 epochs, so a full retrain costs what it did. The cost: the new object is learnt
+#: slower by adaptation (banana wrong after 20 examples 25 / 24 of 120 against 11 / 16).
+#: Held out (100 / 40 views per object, once): at the end dice 87 / 85, spoon 93 / 95 %
+#: (from scratch 79 / 75, 85 / 87.5), after a full retrain dice 89 / 90, spoon 88 / 92.5 %
+#: (84 / 75, 86 / 90), but banana after 20 examples 87 / 90 % (93 / 92.5).
 DEFAULT_RECIPE = Recipe('cnn', epochs=40, batch_size=64, lr=4e-3, weight_decay=1e-4,
-                        augment=True, label_smoothing=0.1, class_weights=False)
+                        augment=True, label_smoothing=0.1, class_weights=False,
+                        init='shapes')
 PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_decay=0.0,
                       augment=False)
 
@@ -329,7 +344,7 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
         train_idx, test_idx = np.arange(len(labels)), np.zeros(0, np.int64)
     torch.manual_seed(recipe.seed)
     model = build_model(recipe.architecture, inputs.shape[1])
-    initialised = start_features(model, recipe.init)
+    initialised = start_features(model, init_for(recipe.init, inputs.shape[1]))
     history = fit(model, inputs[train_idx], labels[train_idx], recipe, progress)
     if len(test_idx):
         cal = calibrate(model, inputs[test_idx], labels[test_idx], 'held-out split')
@@ -364,7 +379,7 @@ def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
                 progress(fold * epochs + epoch, folds * epochs, loss)
         torch.manual_seed(fold_recipe.seed)
         model = build_model(recipe.architecture, inputs.shape[1])
-        start_features(model, recipe.init)
+        start_features(model, init_for(recipe.init, inputs.shape[1]))
         fit(model, inputs[tr], labels[tr], fold_recipe, fold_progress)
         val = evaluate(model, inputs[va], labels[va])['accuracy']
         fold_scores.append(val)
