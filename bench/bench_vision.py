@@ -28,13 +28,14 @@ the worst step, after a full retrain) and writes out/bench/vision_validate.json,
 wrong validation image (index into the pool in load order, fold, step). No speed.
 An --arch entry ARCH[:PREPROCESSING]@INIT starts the CNN's features as Recipe.init says:
 cnn@shapes from the backbone pretrained on procedural shapes (bench/pretrain_shapes.py),
-cnn@scratch (the default) at random; --epochs N trains every model of the run N epochs
-(the recipe's own otherwise), --feature-lr F sets Recipe.feature_lr (the feature layers'
-share of the learning rate) for every model of the run, --backbone FILE is the backbone of
-the @shapes entries (the shipped one otherwise) and --tag T names the validation file
-vision_validate_T.json:
+cnn@scratch at random; plain cnn is the recipe's default (shapes). --epochs N trains every
+model of the run N epochs (the recipe's own otherwise), --feature-lr F sets
+Recipe.feature_lr (the feature layers' share of the learning rate) for every model of the
+run, --backbone FILE is the backbone of the @shapes entries (the shipped one otherwise),
+--adapt-new-weight W the CNN's AdaptRecipe.new_weight (the new examples' weight in
+adaptation), and --tag T names the validation file vision_validate_T.json:
 
-    python bench/bench_vision.py --data D --validate 4 --arch cnn cnn@shapes --tag shapes
+    python bench/bench_vision.py --data D --validate 4 --arch cnn@scratch cnn --tag shapes
 
 --colour-jitter X trains with trainer.COLOUR_JITTER = X (the per-colour lighting jitter), to
 measure it against the default in separate runs with the same folds and seed.
@@ -512,10 +513,22 @@ def main(argv=None):
                         help='Recipe.feature_lr of every training (the features\' share of lr)')
     parser.add_argument('--backbone', default=None,
                         help='the backbone file of @shapes entries (default: the shipped one)')
+    parser.add_argument('--adapt-new-weight', type=float, default=None,
+                        help='AdaptRecipe.new_weight of the CNN\'s adaptation in this run')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)
     from amph_common import GRASPS
+    if args.adapt_new_weight is not None:
+        from amph_perception.vision import trainer as _trainer
+        _adapt_recipe_for = _trainer.adapt_recipe_for
+
+        def weighted(architecture, seed=0):
+            recipe = _adapt_recipe_for(architecture, seed)
+            if architecture != 'paper_mlp':
+                recipe.new_weight = args.adapt_new_weight
+            return recipe
+        _trainer.adapt_recipe_for = weighted
     if args.backbone:
         from amph_perception.vision import pretrain
         backbone = os.path.abspath(args.backbone)
@@ -549,7 +562,8 @@ def main(argv=None):
                       s[0]: inputs[s[2] or PREPROCESSING][0] for s in specs}, y)}
         result['machine']['load_average_at_end'] = os.getloadavg()
         name = f'vision_validate_{args.tag}.json' if args.tag else 'vision_validate.json'
-        result.update(epochs=args.epochs, feature_lr=args.feature_lr, backbone=args.backbone)
+        result.update(epochs=args.epochs, feature_lr=args.feature_lr, backbone=args.backbone,
+                      adapt_new_weight=args.adapt_new_weight)
         write_json(result, os.path.join(os.path.dirname(args.out), name))
         return 0
     x, xt = inputs[PREPROCESSING]

@@ -49,7 +49,9 @@ class Recipe:
     #: 3-channel preprocessing has no backbone and starts from scratch).
     init: str = 'scratch'
     #: The feature layers' learning rate as a fraction of lr (1: one rate for all; below 1
-    #: keeps more of a pretrained start, init='shapes').
+    #: keeps more of a pretrained start, init='shapes'). An option, measured worse: 0.3 from
+    #: the shapes backbone got 59 / 30 of 840 wrong at the end / after a full retrain (4
+    #: validation folds, seed 0, load 3.5) against 37 / 22 with 1.
     feature_lr: float = 1.0
 
 
