@@ -92,14 +92,22 @@ def _exe(package, name):
 
 
 def _vision_code_key():
-    """Fingerprint of the vision networks' code: a cached model of older code may not load."""
+    """Fingerprint of the vision networks' code and shipped backbone.
+
+    A cached model of older code may not load, and one trained from another backbone is not
+    the model the current recipe makes.
+    """
     import hashlib
     import amph_perception.vision as vision
+    from amph_perception.vision.pretrain import default_backbone_path
     digest = hashlib.sha256()
     folder = os.path.dirname(vision.__file__)
-    for name in ('models.py', 'trainer.py', 'preprocess.py'):
-        with open(os.path.join(folder, name), 'rb') as stream:
-            digest.update(stream.read())
+    paths = [os.path.join(folder, name)
+             for name in ('models.py', 'trainer.py', 'preprocess.py', 'pretrain.py')]
+    for path in paths + [default_backbone_path()]:
+        if os.path.exists(path):
+            with open(path, 'rb') as stream:
+                digest.update(stream.read())
     return digest.hexdigest()[:10]
 
 
