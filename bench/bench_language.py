@@ -243,6 +243,28 @@ def verify_score(rec, heard, sweep):
     return rec.verification_score(text=heard.heard)
 
 
+def tail_fields(heard):
+    """The open-vocabulary rival's figures of a SpeechResult (lm_rival, tail_verify on)."""
+    return {'lm_heard': heard.lm_heard, 'lm_rival': heard.lm_rival,
+            'tail_verify': heard.tail_verify}
+
+
+#: Thresholds --rival-sweep prints the trade of (lm_rival, tail_verify).
+RIVAL_THRESHOLDS = {'lm_rival': (16.0, 18.0, 20.0, 22.0, 24.0, 26.0, 28.0),
+                    'tail_verify': (0.0, 2.0, 3.0, 4.0, 5.0, 6.0)}
+
+
+def rival_sweep(rows, oog, other, reading=()):
+    """What the open-vocabulary rival (or the tail's phone loop) at each threshold would leave.
+
+    Counted on what this run acted on (run it with both on at a very low threshold).
+    """
+    return {key: [{key: th, **trade_row(rows, oog, other, reading,
+                                        lambda o, th=th, key=key: o.get(key) is not None
+                                        and o[key] >= th)}
+                  for th in ths] for key, ths in RIVAL_THRESHOLDS.items()}
+
+
 def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=False,
                   vsweep=False):
     voice, speed, noise = cond
@@ -257,7 +279,7 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=F
                'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason,
                'rival': heard.rival, 'rival_value': heard.rival_value,
                'keyword_s': rec.keyword_seconds() if heard.keyword else None, 'kws': None,
-               'verify': verify_score(rec, heard, vsweep)}
+               'verify': verify_score(rec, heard, vsweep), **tail_fields(heard)}
     if heard.accepted and sweep:
         outcome['kws'] = kws_levels(rec, audio, heard)
     if not heard.accepted:
@@ -477,7 +499,8 @@ def out_of_grammar(rec, nlu, conditions, second=None, phrases=None, seed=50000,
                         'kws': kws_levels(r_, audio, heard) if sweep and action else None,
                         'verify': verify_score(r_, heard, vsweep and action is not None),
                         'unverified': unaligned_command(r_, nlu, heard, 'not verified'),
-                        'second': second_opinion(r_, second, nlu, audio, action)})
+                        'second': second_opinion(r_, second, nlu, audio, action),
+                        **tail_fields(heard)})
     return oog
 
 
@@ -511,7 +534,8 @@ def script_reading(rec, nlu, conditions, vsweep=False):
                         'keyword_s': r_.keyword_seconds() if heard.keyword else None,
                         'kws': kws_levels(r_, audio, heard) if action else None,
                         'verify': verify_score(r_, heard, vsweep and action is not None),
-                        'unverified': unaligned_command(r_, nlu, heard, 'not verified')})
+                        'unverified': unaligned_command(r_, nlu, heard, 'not verified'),
+                        **tail_fields(heard)})
     return out
 
 
@@ -639,6 +663,11 @@ def main(argv=None):
                          'decode) and print what verify_threshold at each of '
                          'speech.VERIFY_THRESHOLDS would leave; decodes the enrollment script '
                          'too. Run it with --recognizer \'{"verify_threshold": null}\'')
+    ap.add_argument('--rival-sweep', action='store_true',
+                    help='also read the enrollment script and print what the open-vocabulary '
+                         'rival (lm_rival) and the tail phone loop (tail_verify) at each of '
+                         'RIVAL_THRESHOLDS would leave; run it with --recognizer '
+                         '\'{"lm_rival": -1e9, "tail_verify": -1e9}\'')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -799,8 +828,10 @@ def main(argv=None):
     for o in other_actions:
         print(f"   other speech {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
               f"{o['heard']!r} -> {o['action']}")
-    script = script_reading(under, nlu, conditions, vsweep) if sweep or vsweep else []
-    if sweep or vsweep:
+    rsweep = args.rival_sweep
+    script = (script_reading(under, nlu, conditions, vsweep) if sweep or vsweep or rsweep
+              else [])
+    if sweep or vsweep or rsweep:
         print(f"the enrollment script read as commands (clean, no keyword): "
               f"{sum(1 for o in script if o['action'])} of {len(script)} acted")
     kws = kws_trade(rows, oog, other, script) if sweep else None
@@ -814,6 +845,16 @@ def main(argv=None):
                       f"{t['right_lost']}, wrong left {t['wrong_left']}, out-of-grammar "
                       f"{t['oog_speech_actions']}, other speech {t['other_speech_actions']}, "
                       f"enrollment script {t['reading_actions']}")
+    rtrade = rival_sweep(rows, oog, other, script) if rsweep else None
+    for key, trades in (rtrade or {}).items():
+        print(f'acting, without retry, on what this run acted on when {key} >= t:')
+        for t in trades:
+            print(f"   {key} {t[key]:<5g}: trained {t['trained_success_pct']:5.1f}%, "
+                  f"untrained {t['untrained_success_pct']:5.1f}%, right lost "
+                  f"{t['right_lost']}, wrong left {t['wrong_left']}, out-of-grammar "
+                  f"{t['oog_speech_actions']}, other speech {t['other_speech_actions']} "
+                  f"({t['other_speech_actions_clean']} clean), enrollment script "
+                  f"{t['reading_actions']}")
     vtrade = verify_trade(rows, oog, other, script) if vsweep else None
     if vtrade is not None:
         print('verifying, without retry, what this run acted on (verification score >= t):')
@@ -881,7 +922,8 @@ def main(argv=None):
            'enrollment': enrollment, 'baseline': baseline,
            'reading_actions': reading,
            'enroll_options': json.loads(args.enroll) if args.enroll else None,
-           'kws_trade': kws, 'verify_trade': vtrade, 'other_speech_actions': other_actions,
+           'kws_trade': kws, 'verify_trade': vtrade, 'rival_sweep': rtrade,
+           'other_speech_actions': other_actions,
            'script_reading': script,
            'sentences': rows, 'out_of_grammar_speech': oog, 'other_speech': other,
            'out_of_grammar_text_actions': oog_text_actions}

@@ -27,11 +27,13 @@ held-out ones (bench/bench_language.py --set tuning).
 A command whose deciding word (grasp type, open/close, stop, power down: DECIDING) has a
 rival in the decode's word lattice (another command word at the same time, of posterior
 >= MAX_RIVAL) is not acted on: it is decoded again like a partial path, and turned away
-("low confidence") if the rival stays. A command about to be acted on is verified last
+("low confidence") if the rival stays. A command about to be acted on is verified
 (VERIFY_THRESHOLD): its words' forced-alignment score over the utterance, per frame, against
 an unconstrained phone loop's (pocketsphinx's allphone search) on the same audio; ordinary
 speech that the grammar search forced onto a command, a spoken "hand" in it too, fits its
-words worse than it fits a phone loop. Streams are cut into utterances by Endpointer, whose
+words worse than it fits a phone loop; the audio after the keyword is then verified alone
+the same way (TAIL_VERIFY). An open-vocabulary rival (the shipped general English LM on that
+audio, lm_rival) is an option, off. Streams are cut into utterances by Endpointer, whose
 speech gate adapts to the background noise level. No network, no downloads.
 """
 
@@ -122,6 +124,22 @@ KWS_THRESHOLDS = (1e-40, 1e-35, 1e-30, 1e-25, 1e-20)
 VERIFY_THRESHOLD = 1.5
 VERIFY_DS = 3
 VERIFY_THRESHOLDS = (-2.0, 0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
+
+#: Open-vocabulary rival (SpeechRecognizer lm_rival, tail_verify; both off by default): the
+#: audio after the keyword of a command about to be acted on is decoded with pocketsphinx's
+#: shipped general English trigram LM (en-us.lm.bin, cmudict-en-us.dict) with these narrow
+#: beams and no second pass (LM_OPTIONS), and the command's words force-aligned to the same
+#: audio; lm_rival is the minimum (alignment - LM path) log score per 10 ms frame,
+#: tail_verify the minimum (alignment - phone loop) per frame on that audio only (the
+#: keyword, which always fits, left out). Measured on the tuning voices: see the package
+#: README ("Open-vocabulary rival").
+#: TAIL_VERIFY: the default tail_verify (None = off), chosen on the tuning voices (lowest
+#: right command 3.90; everyday sentences acted on 5 -> 2 of 200, 0 of 342 right commands
+#: lost, thread CPU 12.3x against 13.2x real time); held out it cost 6 right commands of 370
+#: for 1 wrong action and 3 of 6 everyday actions removed (bench_language.py --rival-sweep).
+TAIL_VERIFY = 3.0
+LM_OPTIONS = {'fwdflat': False, 'bestpath': False, 'beam': 1e-35, 'wbeam': 1e-25,
+              'pbeam': 1e-35, 'topn': 2}
 
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
 PRONUNCIATIONS = 'pronunciations.txt'
@@ -282,6 +300,9 @@ class SpeechResult:
     rival: float = 0.0            # the largest lattice posterior of a rival deciding word
     rival_value: str = ''         # what that rival decides ('' when none)
     verify: float = None          # the verification score (None: not computed)
+    lm_heard: str = None          # the open-vocabulary LM's words after the keyword (lm_rival)
+    lm_rival: float = None        # (command alignment - LM path) per frame (None: not computed)
+    tail_verify: float = None     # (command alignment - phone loop) per frame after the keyword
 
     def to_dict(self):
         """Return the fields as a dict."""
@@ -340,6 +361,16 @@ def rivals(lattice, segments, deciding=None, skip=0):
     return out
 
 
+def _finite_or_none(value, name):
+    """Return float(value), None for None; ValueError for a non-finite number."""
+    if value is None:
+        return None
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f'{name} must be a finite number or None, not {value}')
+    return value
+
+
 class SpeechRecognizer:
     """Grammar-constrained pocketsphinx decoder; a command must follow the keyword."""
 
@@ -350,7 +381,8 @@ class SpeechRecognizer:
                  rival_retry=True, rival_align=False,
                  mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
                  kws_margin_s=KWS_MARGIN_S, verify_threshold=VERIFY_THRESHOLD,
-                 verify_ds=VERIFY_DS, corrections=None, **options):
+                 verify_ds=VERIFY_DS, corrections=None, lm_rival=None, tail_verify=TAIL_VERIFY,
+                 lm_options=None, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -423,6 +455,19 @@ class SpeechRecognizer:
         corrections: what the voice grammar allows before a verb phrase or a bare noun
         phrase, e.g. VOICE_CORRECTIONS ({'S -> INTJ NP': ('no', 'not that one'), ...}, see
         restrict_first); None = every interjection the parser's grammar allows.
+        lm_rival: an open-vocabulary rival for a command about to be acted on (after
+        verify_threshold): the audio after the keyword is decoded with pocketsphinx's general
+        English LM (lm_options, default LM_OPTIONS) and the command's words are force-aligned
+        to it; the command is acted on only when the alignment's log score per 10 ms frame is
+        at least lm_rival above the LM path's (reason "not verified" otherwise, no retry).
+        None = no such decode (the default; measured, see the package README).
+        tail_verify: likewise, but against the phone loop (as verify_threshold) on the audio
+        after the keyword only: the spoken "hand" of "Hand, I think it is going to rain
+        today" fits the keyword well and lifts the whole utterance's verification score, the
+        rest fits "please the cylindrical grip" worse than a phone loop. TAIL_VERIFY (3.0)
+        by default, chosen on the tuning voices; None = no such check (the default before).
+        Both fill SpeechResult's lm_rival / tail_verify when on (a very low threshold
+        measures without turning anything away).
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -487,6 +532,12 @@ class SpeechRecognizer:
         self._last_heard = None         # the (dithered) audio of the last decode
         if self.verify_threshold is not None:
             self.phone_loop()           # built now: bad options fail here
+        self.lm_rival = _finite_or_none(lm_rival, 'lm_rival')
+        self.tail_verify = _finite_or_none(tail_verify, 'tail_verify')
+        self.lm_options = dict(LM_OPTIONS if lm_options is None else lm_options)
+        self._lm = None
+        if self.lm_rival is not None:
+            self.lm_decoder()           # built now: bad options fail here
         self.rival_aligner = (self._make_decoder(hmm, words, full_dict, search=False,
                                                  adapted=self.mllr_check, compallsen=True)
                               if rival_align else None)
@@ -527,6 +578,85 @@ class SpeechRecognizer:
                 hmm, set(self.keyword.split()), full_dict, search=False,
                 keyphrase=self.keyword, kws_threshold=threshold)
         return self._spotters[threshold]
+
+    def lm_decoder(self):
+        """Return the open-vocabulary rival's decoder (shipped general English LM; built once)."""
+        if self._lm is None:
+            from pocketsphinx import Config, Decoder
+            hmm, full_dict = self._hmm_dict
+            lm = os.path.join(os.path.dirname(hmm), 'en-us.lm.bin')
+            options = dict(self.lm_options)
+            if self.mllr:
+                options['mllr'] = self.mllr
+            self._lm = Decoder(Config(hmm=hmm, lm=lm, dict=full_dict, loglevel='FATAL',
+                                      **options))
+        return self._lm
+
+    def tail_scores(self, text=None):
+        """Return (LM words, lm_rival score, tail_verify score) for the last decode's tail.
+
+        The tail is the last decode's audio (as dithered for the search) after the keyword's
+        last frame (all of it without a keyword); `text` (default the last path's words
+        after the keyword) is force-aligned to it with the alignment check's decoder and its
+        log score per 10 ms frame compared with the LM decoder's best path (lm_rival on) and
+        with the phone loop's (tail_verify on). A score is None when not computed, when the
+        words do not align or the tail is shorter than 0.1 s.
+        """
+        audio = self._last_heard
+        if audio is None:
+            return None, None, None
+        end = self.keyword_end() if self.keyword else -1
+        if text is None:
+            words = [w for w in self._last_text.split()]
+            text = ' '.join(words[len(self.keyword.split()):] if end is not None else words)
+        tail = np.ascontiguousarray(audio[(end + 1) * (RATE // 100):] if end is not None
+                                    else audio, dtype=np.int16)
+        if tail.size < RATE // 10 or not text:
+            return None, None, None
+        if self._verify_aligner is None:
+            hmm, full_dict = self._hmm_dict
+            self._verify_aligner = self._make_decoder(
+                hmm, self._verify_words, full_dict, search=False, adapted=self.mllr_check)
+        own = self._log_score(self._force_align(self._verify_aligner, tail, text))
+        frames = max(1.0, tail.size / (RATE / 100.0))
+        heard = lm_score = loop_score = None
+        if self.lm_rival is not None:
+            hyp = self._search(self.lm_decoder(), tail)
+            heard = hyp.hypstr if hyp is not None else ''
+            lm = self._log_score(hyp)
+            if own is not None and lm is not None:
+                lm_score = (own - lm) / frames
+        if self.tail_verify is not None:
+            loop = self._log_score(self._search(self.phone_loop(), tail))
+            if own is not None and loop is not None:
+                loop_score = (own - loop) / frames
+        return heard, lm_score, loop_score
+
+    def _search(self, d, audio):
+        """Decode `audio` with `d` from the search's cepstral mean; its hypothesis."""
+        if self.last_cmn:
+            d.set_cmn(self.last_cmn)
+        d.start_utt()
+        d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        return d.hyp()
+
+    def _rival_check(self, result):
+        """Turn the command away when the open-vocabulary rival (or tail loop) fits better."""
+        result.lm_heard, result.lm_rival, result.tail_verify = self.tail_scores(
+            ' '.join(result.heard.split()[len(self.keyword.split()):] if result.keyword
+                     else result.heard.split()))
+        for name, score, th in (('the general English LM', result.lm_rival, self.lm_rival),
+                                ('the phone loop after the keyword', result.tail_verify,
+                                 self.tail_verify)):
+            if th is None or (score is not None and score >= th):
+                continue
+            result.accepted, result.text = False, ''
+            shown = 'no alignment' if score is None else f'{score:.2f}'
+            extra = f' (it heard {result.lm_heard!r})' if result.lm_heard else ''
+            result.reason = (f'not verified: {result.heard!r} scores {shown} per frame '
+                             f'against {name}{extra} (< {th:g})')
+            return
 
     def phone_loop(self):
         """Return the verification's phone-loop decoder (allphone search; built once)."""
@@ -687,6 +817,9 @@ class SpeechRecognizer:
                 result.reason = f'not aligned: {result.heard!r} does not fit the audio'
             if result.accepted and self.verify_threshold is not None:
                 self._verify(result)
+            if result.accepted and (self.lm_rival is not None
+                                    or self.tail_verify is not None):
+                self._rival_check(result)
             result.decode_s = time.perf_counter() - t0
             if (result.accepted or (not result.heard and i >= self.retry_empty)
                     or result.reason.startswith('keyword')

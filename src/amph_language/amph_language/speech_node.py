@@ -20,7 +20,8 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import Int16MultiArray, String
 
 from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_RIVAL, RATE,
-                                  RETRY_EMPTY, SpeechRecognizer, VERIFY_THRESHOLD)
+                                  RETRY_EMPTY, SpeechRecognizer, TAIL_VERIFY,
+                                  VERIFY_THRESHOLD)
 
 
 class SpeechNode(Node):
@@ -57,6 +58,17 @@ class SpeechNode(Node):
         self.declare_parameter('verify_threshold', float(VERIFY_THRESHOLD or 0.0), d(
             description='the verification score (log units per 10 ms frame, command words '
                         'against the phone loop) a command needs when verify is true'))
+        self.declare_parameter('tail_verify', float(TAIL_VERIFY or 0.0), d(
+            description='verification of the audio after the keyword: publish a command only '
+                        'when its words, force-aligned to that audio, score at least this '
+                        'much per 10 ms frame against a phone loop on it (logged as "not '
+                        'verified"); <= 0 = no such check'))
+        self.declare_parameter('lm_rival', 0.0, d(
+            description='open-vocabulary rival: decode the audio after the keyword with '
+                        'pocketsphinx\'s general English LM and publish a command only when its '
+                        'words score at least this much per 10 ms frame above the LM\'s path '
+                        '(logged as "not verified"); <= 0 = no such decode (default: it cost '
+                        'right commands, see the package README)'))
         self.declare_parameter('retry_empty', int(RETRY_EMPTY), d(
             description='an utterance in which the search found no path at all is decoded '
                         'again with this many of the retry decoders (what they find is '
@@ -73,6 +85,8 @@ class SpeechNode(Node):
                        max_rival=self._check_threshold('max_rival'),
                        kws_threshold=self._check_threshold('kws_threshold'),
                        verify_threshold=self._verify_threshold(),
+                       tail_verify=self._check_threshold('tail_verify'),
+                       lm_rival=self._check_threshold('lm_rival'),
                        retry_empty=self._retry_empty())
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''

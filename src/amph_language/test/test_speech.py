@@ -109,6 +109,7 @@ def test_partial_one_word_hypothesis_is_not_acted_on(rec, monkeypatch):
         monkeypatch.setattr(rec, 'min_keyword_s', 0.0)  # made-up paths have no segments
         monkeypatch.setattr(rec, 'kws_threshold', None)  # nor a keyword's audio
         monkeypatch.setattr(rec, 'verify_threshold', None)  # nor words of the audio
+        monkeypatch.setattr(rec, 'tail_verify', None)
         result = rec.recognize(audio)
         assert result.accepted is accepted, (heard, result)
         if not accepted:
@@ -233,6 +234,7 @@ def test_a_partial_path_ending_in_a_verb_is_not_acted_on(rec, monkeypatch):
     monkeypatch.setattr(rec, 'min_keyword_s', 0.0)
     monkeypatch.setattr(rec, 'kws_threshold', None)
     monkeypatch.setattr(rec, 'verify_threshold', None)
+    monkeypatch.setattr(rec, 'tail_verify', None)
     for heard, accepted in [('hand not fingers open', False), ('hand please release', False),
                             ('hand no stop', True), ('hand power down', True),
                             ('hand no open the hand', True)]:
@@ -416,10 +418,11 @@ def test_keyword_spotter_turns_ordinary_speech_away_and_passes_a_command():
     # grasp); pocketsphinx's keyphrase search finds no 'hand' in that keyword's audio
     spoken = synthesise("The meeting was moved to three o'clock on Friday", 'en-us', 130)
     plain = SpeechRecognizer(keyword='hand', kws_threshold=None, min_keyword_s=0.2,
-                             verify_threshold=None, heads=None, retry_empty=0)
+                             verify_threshold=None, heads=None, retry_empty=0,
+                             tail_verify=None)
     assert plain.recognize(spoken).accepted
     rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2, verify_threshold=None,
-                           heads=None, retry_empty=0)
+                           heads=None, retry_empty=0, tail_verify=None)
     assert rec.kws_threshold == KWS_THRESHOLD is not None
     result = rec.recognize(spoken)
     assert not result.accepted and not result.keyword
@@ -455,7 +458,8 @@ def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, nlu):
     # held-out bench, every noun in its grammar); its words fit the audio far worse than a
     # phone loop does
     spoken = synthesise('Give me a hand with these heavy boxes please', 'en-us', 160)
-    plain = SpeechRecognizer(keyword='hand', verify_threshold=None, heads=None, retry_empty=0)
+    plain = SpeechRecognizer(keyword='hand', verify_threshold=None, heads=None, retry_empty=0,
+                             tail_verify=None)
     heard = plain.recognize(spoken)
     assert heard.accepted and heard.verify is None, heard
     assert nlu.understand(heard.text).action is not None, heard

@@ -12,7 +12,7 @@ import soundfile
 from std_msgs.msg import String
 
 from amph_common.testing import wait_until
-from amph_language.speech import RATE, read_htk_lattice
+from amph_language.speech import RATE, read_htk_lattice, TAIL_VERIFY
 from amph_language.speech_node import SpeechNode
 from amph_language.synth import synthesise
 
@@ -145,7 +145,8 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
     context = Context()
     rclpy.init(context=context)
     try:
-        for name in ('max_rival', 'kws_threshold', 'verify_threshold'):
+        for name in ('max_rival', 'kws_threshold', 'verify_threshold', 'tail_verify',
+                     'lm_rival'):
             try:
                 node = SpeechNode(context=context, parameter_overrides=[
                     Parameter('source', value='topic'), Parameter(name, value=float('nan'))])
@@ -166,6 +167,17 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
         node = SpeechNode(context=context, parameter_overrides=[
             Parameter('source', value='topic'), Parameter('verify_threshold', value=-3.0)])
         assert node.recognizer.verify_threshold == -3.0   # negative scores are thresholds
+        node.destroy_node()
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic')])
+        # the tail of the utterance is verified by default, the LM rival is off
+        assert node.recognizer.tail_verify == TAIL_VERIFY and node.recognizer.lm_rival is None
+        node.destroy_node()
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic'), Parameter('tail_verify', value=0.0),
+            Parameter('lm_rival', value=20.0)])
+        assert node.recognizer.tail_verify is None and node.recognizer.lm_rival == 20.0
+        assert node.recognizer._lm is not None            # built at start: bad options fail
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)

@@ -52,7 +52,7 @@ def test_a_command_a_retry_forces_onto_everyday_speech_is_refused(nlu, monkeypat
         assert len(calls) == 2 and calls[1] is rec.retry[0][1], calls   # retried once
         return result
 
-    plain = SpeechRecognizer(keyword='hand', verify_threshold=None)
+    plain = SpeechRecognizer(keyword='hand', verify_threshold=None, tail_verify=None)
     result = run(plain)
     assert result.accepted and result.text == forced.split(' ', 1)[1], result
     rec = SpeechRecognizer(keyword='hand')
