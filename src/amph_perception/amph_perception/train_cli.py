@@ -2,8 +2,10 @@
 
 The paper's protocol for paper_mlp (50/25/25 stratified split, five folds, best kept), the
 default recipe for cnn (75/25 stratified split); prints per-class accuracy and the confusion
-matrix on the held-out split. The posteriors are calibrated by temperature scaling fitted
-on the held-out (cnn) or validation (paper_mlp) split. The model file is safetensors,
+matrix on the held-out split. The CNN's features start from the shipped backbone pretrained
+on procedural shapes (`--init shapes`, the default) or at random (`--init scratch`). The
+posteriors are calibrated by temperature scaling fitted on the held-out (cnn) or validation
+(paper_mlp) split. The model file is safetensors,
 whatever its extension.
 """
 
@@ -16,6 +18,7 @@ import time
 from amph_common import GRASPS
 
 from amph_perception.vision.preprocess import PREPROCESSING, PREPROCESSINGS
+from amph_perception.vision.pretrain import INITS
 
 
 class _CliError(Exception):
@@ -75,6 +78,10 @@ def run(args):
                         f'with grasp in {", ".join(GRASPS)})')
     recipe = recipe_for(args.arch)
     recipe.seed = args.seed
+    if args.init is not None:
+        if args.arch != 'cnn':
+            raise _CliError('--init applies to --arch cnn only')
+        recipe.init = args.init
     if args.epochs is not None:
         recipe.epochs = args.epochs
     progress = _progress_bar(sys.stderr) if sys.stderr.isatty() and not args.quiet else None
@@ -99,6 +106,7 @@ def run(args):
             'confusion': metrics['confusion'], 'classes': list(GRASPS),
             'n_train': metrics['n_train'], 'n_test': metrics['n_test'],
             'train_s': metrics['train_s'], 'protocol': metrics['protocol'],
+            'features_from': metrics.get('features_from', 'scratch'),
             'calibration': metrics.get('calibration'),
             'objects': sorted({o for o in objects if o}),
             '_metrics': metrics}
@@ -115,6 +123,9 @@ def main(argv=None):
                         help='how frames become network inputs (default %(default)s: the '
                         '80x60 view plus the centre at full resolution; exposure-1: the 80x60 '
                         'view only, as before)')
+    parser.add_argument('--init', choices=INITS, default=None,
+                        help="how the CNN's features start: shapes (the shipped backbone "
+                             "pretrained on procedural shapes, the default) or scratch")
     parser.add_argument('--epochs', type=int, default=None, help='override the epochs')
     parser.add_argument('--folds', type=int, default=5, help='paper protocol folds')
     parser.add_argument('--seed', type=int, default=0)

@@ -89,3 +89,21 @@ def test_classify_bad_input_one_line(dataset, tmp_path, capsys):
         assert classify_cli.main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert word in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize('init', ['shapes', 'scratch'])
+def test_train_init_chooses_where_the_cnn_features_start(init, dataset, tmp_path, capsys):
+    out = tmp_path / 'model.safetensors'
+    rc = train_cli.main(['--data', str(dataset), '--out', str(out), '--epochs', '1',
+                         '--threads', '1', '--init', init, '--json'])
+    res = json.loads(capsys.readouterr().out)
+    assert rc == 0 and res['features_from'] == init
+    assert load_model_file(out)[1].metrics['recipe']['init'] == init
+
+
+def test_train_init_refuses_the_paper_network(dataset, tmp_path, capsys):
+    argv = ['--data', str(dataset), '--out', str(tmp_path / 'm'), '--arch', 'paper_mlp',
+            '--init', 'shapes']
+    assert train_cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert '--init' in err and len(err.splitlines()) == 1

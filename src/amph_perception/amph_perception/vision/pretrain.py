@@ -17,8 +17,6 @@ import json
 import os
 import warnings
 
-import torch
-
 #: How a CNN's features start: 'scratch' (random) or 'shapes' (the shipped backbone).
 INITS = ('scratch', 'shapes')
 #: The shipped backbone's file name (in the package's data folder).
@@ -98,6 +96,7 @@ def load_features(model, path=None):
     ValueError (one line) when the file is missing, corrupt or of another layout (input
     channels, width); the model is then left as it was.
     """
+    import torch
     path = default_backbone_path() if path is None else path
     tensors, meta = read_backbone(path)
     own = model.features.state_dict()
@@ -149,11 +148,12 @@ def pretrain(inputs, labels, num_classes, epochs=8, seed=0, progress=None):
     recipe is the grasp CNN's default (augmentation, label smoothing 0.1, AdamW, one-cycle)
     for `epochs` epochs, every example weighed the same.
     """
+    import torch
+
     from amph_perception.vision.models import GraspCNN
     from amph_perception.vision.trainer import fit, recipe_for
     recipe = recipe_for('cnn')
     recipe.epochs, recipe.seed, recipe.class_weights = int(epochs), int(seed), False
-    recipe.init = 'scratch'  # (fit trains the model it is given; said for the record)
     torch.manual_seed(recipe.seed)
     model = GraspCNN(num_classes=int(num_classes), in_channels=int(inputs.shape[1]))
     history = fit(model, inputs, labels, recipe, progress)
