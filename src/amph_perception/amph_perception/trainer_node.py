@@ -24,6 +24,7 @@ from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import load_model_file, model_to_bytes
 from amph_perception.vision.models import ARCHITECTURES
 from amph_perception.vision.preprocess import PREPROCESSING, PREPROCESSINGS
+from amph_perception.vision.pretrain import INITS
 from amph_perception.vision.retrain import RetrainEngine, RetrainError
 from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
 from amph_perception.vision.versions import ModelVersions
@@ -58,6 +59,8 @@ class TrainerNode(Node):
         preprocessing = param('preprocessing', PREPROCESSING, 'preprocessing of a FULL '
                               f'retrain ({", ".join(PREPROCESSINGS)}); fast adaptation keeps '
                               "the current model's own")
+        init = param('init', 'shapes', "where a FULL retrain's CNN features start: shapes "
+                     '(the shipped backbone pretrained on procedural shapes) or scratch')
         threads = param('threads', 1, 'torch threads used for training')
         depth = param('history_depth', 100, "examples queued (and, transient local, taken "
                       "from the collector's history on start; those stored already skipped)")
@@ -73,8 +76,12 @@ class TrainerNode(Node):
             self.get_logger().error(f'unknown preprocessing {preprocessing!r} (known: '
                                     f'{", ".join(PREPROCESSINGS)}); using {PREPROCESSING}')
             preprocessing = PREPROCESSING
+        if init not in INITS:
+            self.get_logger().error(f'unknown init {init!r} (known: {", ".join(INITS)}); '
+                                    'using shapes')
+            init = 'shapes'
         self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest,
-                                    preprocessing=preprocessing)
+                                    preprocessing=preprocessing, init=init)
         self.intake = ExampleIntake(self.store)
         self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)
         self.create_subscription(GraspExample, '/grasp/example', self._on_example,

@@ -106,3 +106,18 @@ def test_engine_full_adapt_versions_and_failures(tmp_path):
     with pytest.raises(RetrainError):
         engine.full()
     assert engine.current is current and versions.versions() == ['v0001-full', 'v0002-adapt']
+
+
+@pytest.mark.parametrize('init', ['shapes', 'scratch'])
+def test_engine_full_retrain_starts_the_cnn_features_as_init_says(init, tmp_path):
+    store = DatasetStore(tmp_path / 'data')
+    synthetic.write_dataset(store, 6, 1, ('013_apple', '009_gelatin_box'))
+    engine = RetrainEngine(store, ModelVersions(tmp_path / 'models'), 'cnn', epochs=1,
+                           init=init)
+    out = engine.full()
+    assert out.metrics['features_from'] == init and out.metrics['recipe']['init'] == init
+
+
+def test_engine_refuses_an_unknown_init(tmp_path):
+    with pytest.raises(ValueError, match='unknown init'):
+        RetrainEngine(DatasetStore(tmp_path / 'd'), ModelVersions(tmp_path / 'm'), init='imagenet')

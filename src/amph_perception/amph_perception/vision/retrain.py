@@ -16,6 +16,7 @@ from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_
                                              preprocessing_of)
 from amph_perception.vision.preprocess import (channels_of, check_preprocessing, preprocess,
                                                PREPROCESSING)
+from amph_perception.vision.pretrain import INITS
 from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, recipe_for,
                                             train_default, train_paper)
 
@@ -41,13 +42,17 @@ class RetrainEngine:
     """Train from the examples of a DatasetStore; keep versions in a ModelVersions folder."""
 
     def __init__(self, store, versions, architecture='cnn', epochs=0, holdout=0.25,
-                 adapt_newest=20, adapt_recipe=None, seed=0, preprocessing=None):
+                 adapt_newest=20, adapt_recipe=None, seed=0, preprocessing=None, init=None):
         """Configure; `epochs` 0 keeps the recipe's default.
 
         A full retrain preprocesses with `preprocessing` (default: the current one); fast
-        adaptation keeps the current model's own.
+        adaptation keeps the current model's own. `init`: where a full retrain's CNN
+        features start ('shapes' or 'scratch', pretrain.INITS; None: the recipe's).
         """
         recipe_for(architecture)  # validates the name via build_model at training time
+        if init is not None and init not in INITS:
+            raise ValueError(f'unknown init {init!r} (known: {", ".join(INITS)})')
+        self.init = init
         self.store = store
         self.versions = versions
         self.architecture = architecture
@@ -111,6 +116,8 @@ class RetrainEngine:
         recipe.seed = self.seed
         if self.epochs > 0:
             recipe.epochs = self.epochs
+        if self.init is not None and self.architecture == 'cnn':
+            recipe.init = self.init
         if self.architecture == 'paper_mlp':
             result = train_paper(x, y, recipe, progress=progress)
         else:
