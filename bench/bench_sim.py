@@ -328,6 +328,8 @@ def _settings():
         # The floor a slab and the hand's links in a collision group of their own (no
         # broadphase pairs among themselves; world.LEAN_BROADPHASE).
         'lean_broadphase': dict(lean_broadphase=True),
+        # Bullet's pyramid friction instead of its implicit friction cone.
+        'no_cone_friction': dict(cone_friction=False),
         'mug_vhacd': dict(vhacd_mug=True),
         'previous_default': dict(vhacd_mug=True, solver_residual=1e-3),
         'all_50_iterations': dict(solver_residual=1e-7),
@@ -362,7 +364,8 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'no_rolling_2mm', 'pids_120hz', 'fast', 'fastest', 'implicit_cylinders',
             'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction',
             'mount_base', 'little_inertia_2x', 'lean_broadphase', 'before_hinge_fix',
-            'split_impulse', 'no_tip_mass', 'no_little_armature', 'index_moment_arms')
+            'split_impulse', 'no_tip_mass', 'no_little_armature', 'index_moment_arms',
+            'no_cone_friction')
 
 
 def rtf_section():

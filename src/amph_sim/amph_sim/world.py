@@ -85,6 +85,13 @@ LEAN_BROADPHASE = False
 #: 429 us a contact step (bench_sim.py --rows, load 2): the mug routine 8.2-8.7x real time
 #: against 8.5-10.3x before (thread CPU, medians of four interleaved seeded runs, load 2-12).
 SPLIT_IMPULSE = False
+#: Bullet's implicit friction cone (True, pybullet's default) or its pyramid approximation
+#: (False: each contact's two friction rows are clamped on their own, so a diagonal pull
+#: meets up to 1.4x the friction). An option, measured and not adopted (22 Dec, bench_sim.py
+#: setting no_cone_friction): the mug routine 10.0x against 8.7x real time (thread CPU,
+#: median of 14 interleaved seeded rounds, load 2-3.6, 11 of 14 rounds faster), but of 20
+#: trials (seeds 0-19) the apple held 10 and the gelatin box 2 (20 and 18 with the cone).
+CONE_FRICTION = True
 #: The most force (N) the base's constraint or each slide's motor applies.
 BASE_FORCE = 2000.0
 #: The slides' position gain: each step a slide's motor sets its speed to BASE_GAIN x the
@@ -224,7 +231,7 @@ class World:
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
                  implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None,
                  base=HAND_BASE, inertia_scale=None, lean_broadphase=LEAN_BROADPHASE,
-                 split_impulse=SPLIT_IMPULSE, tip_mass=None):
+                 split_impulse=SPLIT_IMPULSE, tip_mass=None, cone_friction=CONE_FRICTION):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -263,6 +270,8 @@ class World:
         split_impulse: Bullet's split impulse (SPLIT_IMPULSE); False lets the joint limits
         push a hinge that went past its stop back.
         tip_mass: the fingertips' mass (None: hand_model.TIP_MASS, the committed URDF's).
+        cone_friction: Bullet's implicit friction cone (CONE_FRICTION) or, False, its
+        pyramid approximation.
         The hand before this round: World(inertia_scale={}, tip_mass=False,
         split_impulse=True, hand_params=HandParams(arm_scale={})).
         """
@@ -279,6 +288,7 @@ class World:
                                      solverResidualThreshold=float(solver_residual),
                                      contactBreakingThreshold=float(contact_threshold),
                                      useSplitImpulse=int(bool(split_impulse)),
+                                     enableConeFriction=int(bool(cone_friction)),
                                      physicsClientId=c)
         self.split_impulse = bool(split_impulse)
         self.rolling_friction = float(rolling_friction)

@@ -37,3 +37,39 @@ def test_the_knobs_set_fingers_and_object():
         assert _dynamics(w, w.object)['rolling'] == pytest.approx(1e-4)
     finally:
         w.close()
+
+
+def _diagonal_slide(world, force=4.5, steps=240):
+    """Push a 1 kg box on the floor (friction 0.5: 4.9 N) at 45 degrees; return how far it went."""
+    c = world.client
+    shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(0.05, 0.05, 0.05),
+                                    physicsClientId=c)
+    box = pb.createMultiBody(1.0, shape, basePosition=(1.0, 1.0, 0.05), physicsClientId=c)
+    pb.changeDynamics(box, -1, lateralFriction=0.5, physicsClientId=c)
+    pb.changeDynamics(world.floor, -1, lateralFriction=1.0, physicsClientId=c)
+    for _ in range(20):
+        pb.stepSimulation(physicsClientId=c)
+    start = pb.getBasePositionAndOrientation(box, physicsClientId=c)[0]
+    push = force / 2 ** 0.5
+    for _ in range(steps):
+        pb.applyExternalForce(box, -1, (push, push, 0.0), (0, 0, 0), pb.LINK_FRAME,
+                              physicsClientId=c)
+        pb.stepSimulation(physicsClientId=c)
+    end = pb.getBasePositionAndOrientation(box, physicsClientId=c)[0]
+    return ((end[0] - start[0]) ** 2 + (end[1] - start[1]) ** 2) ** 0.5
+
+
+@pytest.mark.parametrize('cone', [True, False])
+def test_cone_friction_limits_a_diagonal_push(cone):
+    # 4.5 N at 45 degrees is 3.2 N along each axis, well under the pyramid's 4.9 N per
+    # friction direction, and near the cone's 4.9 N in all (Bullet's cone is approximate:
+    # the box creeps 7 cm in 1 s, against under 1 mm with the pyramid).
+    w = World(cone_friction=cone)
+    try:
+        moved = _diagonal_slide(w)
+    finally:
+        w.close()
+    if cone:
+        assert moved > 0.03
+    else:
+        assert moved < 0.005
