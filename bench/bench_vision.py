@@ -33,7 +33,9 @@ model of the run N epochs (the recipe's own otherwise), --feature-lr F sets
 Recipe.feature_lr (the feature layers' share of the learning rate) for every model of the
 run, --backbone FILE is the backbone of the @shapes entries (the shipped one otherwise),
 --adapt-new-weight W the CNN's AdaptRecipe.new_weight (the new examples' weight in
-adaptation), and --tag T names the validation file vision_validate_T.json:
+adaptation; likewise --adapt-new-copies K, --adapt-new-group on|off, --adapt-steps,
+--adapt-lr, --adapt-anchor, --adapt-distill set those AdaptRecipe fields for the CNN), and
+--tag T names the validation file vision_validate_T.json:
 
     python bench/bench_vision.py --data D --validate 4 --arch cnn@scratch cnn --tag shapes
 
@@ -42,6 +44,7 @@ measure it against the default in separate runs with the same folds and seed.
 """
 
 import argparse
+from dataclasses import asdict
 import json
 import multiprocessing as mp
 import os
@@ -363,13 +366,17 @@ def _child(task, arch, payload, queue):
     elif task == 'adapt':
         model = build_model(arch, channels).eval()
         n = payload['newest']
+        recipes = [adapt_recipe_for(arch, seed) for seed in (0, 1)]
+        for recipe in recipes if arch != 'paper_mlp' else ():  # the --adapt-* flags (CNN)
+            for name, value in (payload.get('adapt_options') or {}).items():
+                setattr(recipe, name, value)
         t0 = time.perf_counter()
-        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], adapt_recipe_for(arch))
+        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], recipes[0])
         cold = time.perf_counter() - t0
         t0 = time.perf_counter()  # the trainer node is a long-running process: warm
-        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], adapt_recipe_for(arch, 1))
+        adapt(model, x[-n:], y[-n:], x[:-n], y[:-n], recipes[1])
         out = {'seconds': time.perf_counter() - t0, 'cold_seconds': cold, 'new_examples': n,
-               'old_examples': int(len(y) - n)}
+               'old_examples': int(len(y) - n), 'recipe': asdict(recipes[1])}
     peak = _peak_rss_mb()
     out.update(peak_rss_mb=peak, increase_mb=peak - base,
                cpu_s=time.process_time() - cpu0, load_average=os.getloadavg()[0])
@@ -485,6 +492,15 @@ def shrink_png(path, limit=400_000):
                              Image.Resampling.LANCZOS)
 
 
+def adapt_overrides(args):
+    """Return {AdaptRecipe field: value} that the --adapt-* flags set for the CNN's runs."""
+    flags = {'new_weight': args.adapt_new_weight, 'new_copies': args.adapt_new_copies,
+             'steps': args.adapt_steps, 'lr': args.adapt_lr, 'anchor': args.adapt_anchor,
+             'distill': args.adapt_distill,
+             'new_group': None if args.adapt_new_group is None else args.adapt_new_group == 'on'}
+    return {name: value for name, value in flags.items() if value is not None}
+
+
 def main(argv=None):
     """Run the benchmark."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -515,20 +531,35 @@ def main(argv=None):
                         help='the backbone file of @shapes entries (default: the shipped one)')
     parser.add_argument('--adapt-new-weight', type=float, default=None,
                         help='AdaptRecipe.new_weight of the CNN\'s adaptation in this run')
+    parser.add_argument('--adapt-new-copies', type=int, default=None, metavar='K',
+                        help='AdaptRecipe.new_copies (augmented copies of each new example)')
+    parser.add_argument('--adapt-new-group', choices=('on', 'off'), default=None,
+                        help='AdaptRecipe.new_group (the new examples weigh as a class)')
+    parser.add_argument('--adapt-steps', type=int, default=None, help='AdaptRecipe.steps')
+    parser.add_argument('--adapt-lr', type=float, default=None, help='AdaptRecipe.lr')
+    parser.add_argument('--adapt-anchor', type=float, default=None, help='AdaptRecipe.anchor')
+    parser.add_argument('--adapt-distill', type=float, default=None,
+                        help='AdaptRecipe.distill')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)
     from amph_common import GRASPS
-    if args.adapt_new_weight is not None:
+    adapt_options = adapt_overrides(args)
+    if adapt_options:
         from amph_perception.vision import trainer as _trainer
         _adapt_recipe_for = _trainer.adapt_recipe_for
+        try:  # a bad value: one line, not a traceback
+            _trainer.AdaptRecipe(**adapt_options).check()
+        except ValueError as err:
+            raise SystemExit(f'bench_vision: {err}')
 
-        def weighted(architecture, seed=0):
+        def overridden(architecture, seed=0):
             recipe = _adapt_recipe_for(architecture, seed)
             if architecture != 'paper_mlp':
-                recipe.new_weight = args.adapt_new_weight
+                for name, value in adapt_options.items():
+                    setattr(recipe, name, value)
             return recipe
-        _trainer.adapt_recipe_for = weighted
+        _trainer.adapt_recipe_for = overridden
     if args.backbone:
         from amph_perception.vision import pretrain
         backbone = os.path.abspath(args.backbone)
@@ -563,7 +594,7 @@ def main(argv=None):
         result['machine']['load_average_at_end'] = os.getloadavg()
         name = f'vision_validate_{args.tag}.json' if args.tag else 'vision_validate.json'
         result.update(epochs=args.epochs, feature_lr=args.feature_lr, backbone=args.backbone,
-                      adapt_new_weight=args.adapt_new_weight)
+                      adapt_new_weight=args.adapt_new_weight, adapt_options=adapt_options)
         write_json(result, os.path.join(os.path.dirname(args.out), name))
         return 0
     x, xt = inputs[PREPROCESSING]
@@ -610,7 +641,7 @@ def main(argv=None):
             'preprocessing': prep or PREPROCESSING,
             'inference_1_thread': run('infer', frames=300),
             'full_retrain_1_thread': run('train', epochs=args.epochs),
-            'fast_adapt_1_thread': run('adapt', newest=args.step)}
+            'fast_adapt_1_thread': run('adapt', newest=args.step, adapt_options=adapt_options)}
         if arch == 'cnn':  # the mirror view is a batch of 2: its cost against 1 image
             sp['inference_1_thread_no_flip'] = run('infer', frames=300, no_flip=True)
         if not prep:

@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 import torch
 
-from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic
+from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic, trainer
 from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import model_from_bytes
 from amph_perception.vision.preprocess import preprocess_batch
 from amph_perception.vision.retrain import RetrainEngine, RetrainError
-from amph_perception.vision.trainer import (adapt, AdaptRecipe, evaluate, Recipe,
-                                            stratified_split, train_default, train_paper)
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, AdaptRecipe, evaluate,
+                                            Recipe, stratified_split, train_default,
+                                            train_paper)
 from amph_perception.vision.versions import ModelVersions
 
 torch.set_num_threads(1)
@@ -57,7 +58,9 @@ def test_paper_protocol_keeps_best_of_five_folds():
         train_paper(x[y == y[0]], y[y == y[0]])
 
 
-def test_adaptation_learns_new_object_without_forgetting():
+@pytest.mark.parametrize('recipe', [AdaptRecipe(), adapt_recipe_for('cnn')],
+                         ids=['AdaptRecipe()', 'the CNN\'s'])
+def test_adaptation_learns_new_object_without_forgetting(recipe):
     old_objects = ('013_apple', '025_mug', '031_spoon', '062_dice')
     x_old, y_old, _ = _data(old_objects, 14, seed=3)
     base = train_default(x_old, y_old, Recipe('cnn', epochs=4, batch_size=16), holdout=0).model
@@ -68,7 +71,7 @@ def test_adaptation_learns_new_object_without_forgetting():
     before_old = evaluate(base, x_test[~banana], y_test[~banana])['accuracy']
     before_banana = evaluate(base, x_test[banana], y_test[banana])['mean_true_posterior']
     x_new, y_new, _ = _data(('011_banana',), 10, seed=5)
-    adapted = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe())
+    adapted = adapt(base, x_new, y_new, x_old, y_old, recipe)
     after_old = evaluate(adapted, x_test[~banana], y_test[~banana])['accuracy']
     after_banana = evaluate(adapted, x_test[banana], y_test[banana])
     assert after_banana['mean_true_posterior'] > before_banana + 0.2
@@ -121,3 +124,71 @@ def test_engine_full_retrain_starts_the_cnn_features_as_init_says(init, tmp_path
 def test_engine_refuses_an_unknown_init(tmp_path):
     with pytest.raises(ValueError, match='unknown init'):
         RetrainEngine(DatasetStore(tmp_path / 'd'), ModelVersions(tmp_path / 'm'), init='imagenet')
+
+
+def _adapt_setup():
+    """Return a small six-grasp base CNN, its old examples and ten new banana examples."""
+    old_objects = ('013_apple', '031_spoon', '062_dice')
+    x_old, y_old, _ = _data(old_objects, 10, seed=6)
+    base = train_default(x_old, y_old, Recipe('cnn', epochs=2, batch_size=16), holdout=0).model
+    x_new, y_new, _ = _data(('011_banana',), 10, seed=7)
+    return base, x_old, y_old, x_new, y_new
+
+
+def _head(model):
+    return torch.cat([p.detach().flatten() for p in model.head.parameters()])
+
+
+def test_adaptation_uses_augmented_copies_of_the_new_examples(monkeypatch):
+    base, x_old, y_old, x_new, y_new = _adapt_setup()
+    plain = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe(steps=30))
+    seen = []
+    real_views = trainer.augmented_views
+
+    def counted(inputs, copies, seed):
+        out = real_views(inputs, copies, seed)
+        seen.append(out.shape)
+        return out
+    monkeypatch.setattr(trainer, 'augmented_views', counted)
+    copied = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe(steps=30, new_copies=3))
+    assert seen == [(3 * len(y_new),) + x_new.shape[1:]]
+    assert not torch.allclose(_head(copied), _head(plain), atol=1e-4)
+    # Copies identical to the examples share their weight: the same head as without copies.
+    monkeypatch.setattr(trainer, 'augmented_views',
+                        lambda inputs, copies, seed: np.tile(inputs, (copies, 1, 1, 1)))
+    same = adapt(base, x_new, y_new, x_old, y_old, AdaptRecipe(steps=30, new_copies=3))
+    assert torch.allclose(_head(same), _head(plain), atol=1e-5)
+
+
+def test_adaptation_can_weigh_the_new_examples_as_a_class_of_their_own():
+    base, x_old, y_old, x_new, y_new = _adapt_setup()
+    tripod = GRASPS.index('tripod')
+    assert set(y_new.tolist()) == {tripod} and (y_old == tripod).sum() == 10  # the spoon
+
+    def p_new(recipe):
+        model = adapt(base, x_new, y_new, x_old, y_old, recipe)
+        model.temperature = 1.0
+        return evaluate(model, x_new, y_new)['mean_true_posterior']
+    shared, own = p_new(AdaptRecipe(steps=50)), p_new(AdaptRecipe(steps=50, new_group=True))
+    # Sharing tripod's weight with 10 spoon views, the 10 bananas get half a class's weight;
+    # as a group of their own a whole one, so they are fitted more closely.
+    assert own > shared + 0.01, (own, shared)
+
+
+@pytest.mark.parametrize('field, value, words', [
+    ('new_copies', -1, 'new_copies must be a whole number >= 0'),
+    ('new_copies', 2.5, 'new_copies must be a whole number'),
+    ('steps', 0, 'steps must be a whole number >= 1'),
+    ('lr', float('nan'), 'lr must be a finite number > 0'),
+    ('new_weight', 0.0, 'new_weight must be a finite number > 0'),
+    ('anchor', -0.1, 'anchor must be a finite number >= 0'),
+    ('distill', 1.5, 'distill must be between 0 and 1'),
+    ('new_group', 'yes', 'new_group must be True or False'),
+])
+def test_adaptation_refuses_a_bad_recipe(field, value, words):
+    recipe = AdaptRecipe(**{field: value})
+    with pytest.raises(ValueError, match=words):
+        recipe.check()
+    x = np.zeros((2, 6, 60, 80), np.float32)
+    with pytest.raises(ValueError, match=words):  # before any work
+        adapt(None, x, [0, 1], x, [0, 1], recipe)

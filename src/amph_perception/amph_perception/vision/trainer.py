@@ -66,6 +66,40 @@ class AdaptRecipe:
     max_replay: int = 2000
     distill: float = 0.8
     seed: int = 0
+    #: Randomly augmented copies (augment_batch: placement and lighting) of each new example
+    #: that the output layer is refitted on beside the example itself, so it sees the new
+    #: object's variety rather than a few points. An example and its copies weigh as much as
+    #: the example alone did (variety, not weight: new_weight and new_group set the weight).
+    new_copies: int = 0
+    #: Weigh the new examples (and their copies) as a class of their own (True) instead of
+    #: inside their grasp's class weight, which an old object of the same grasp shares
+    #: (banana and spoon, tripod).
+    new_group: bool = False
+
+    def check(self):
+        """Raise ValueError naming the first field whose value cannot be used."""
+        if int(self.steps) != self.steps or self.steps < 1:
+            raise ValueError(f'AdaptRecipe.steps must be a whole number >= 1, not {self.steps!r}')
+        if int(self.new_copies) != self.new_copies or self.new_copies < 0:
+            raise ValueError(f'AdaptRecipe.new_copies must be a whole number >= 0, not '
+                             f'{self.new_copies!r}')
+        if int(self.max_replay) != self.max_replay or self.max_replay < 0:
+            raise ValueError(f'AdaptRecipe.max_replay must be a whole number >= 0, not '
+                             f'{self.max_replay!r}')
+        for name in ('lr', 'new_weight'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'AdaptRecipe.{name} must be a finite number > 0, not '
+                                 f'{value!r}')
+        if not (math.isfinite(self.anchor) and self.anchor >= 0):
+            raise ValueError(f'AdaptRecipe.anchor must be a finite number >= 0, not '
+                             f'{self.anchor!r}')
+        if not 0 <= self.distill <= 1:
+            raise ValueError(f'AdaptRecipe.distill must be between 0 and 1, not '
+                             f'{self.distill!r}')
+        if not isinstance(self.new_group, bool):
+            raise ValueError(f'AdaptRecipe.new_group must be True or False, not '
+                             f'{self.new_group!r}')
 
 
 #: The CNN weighs every example the same (class_weights False). On 4 validation folds of the
@@ -433,6 +467,7 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     plus a few hundred steps on small feature vectors.
     """
     recipe = recipe or AdaptRecipe()
+    recipe.check()
     new_inputs = np.asarray(new_inputs, np.float32)
     new_labels = np.asarray(new_labels, np.int64)
     old_inputs = np.asarray(old_inputs, np.float32).reshape((-1,) + new_inputs.shape[1:])
@@ -445,19 +480,32 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
         keep = balanced_replay(old_labels, recipe.max_replay, rng)
         old_inputs, old_labels = old_inputs[keep], old_labels[keep]
     out = copy.deepcopy(model).eval()
+    copies = int(recipe.new_copies)
+    if copies:  # the new examples first, then their augmented copies, then the old ones
+        new_inputs = np.concatenate([new_inputs, augmented_views(new_inputs, copies,
+                                                                 recipe.seed)])
+        new_labels = np.tile(new_labels, copies + 1)
+    n_new = len(new_labels)
     feats = embed_inputs(out, np.concatenate([new_inputs, old_inputs]))
     y = torch.as_tensor(np.concatenate([new_labels, old_labels]))
-    counts = torch.bincount(y, minlength=len(GRASPS)).float()
-    class_w = torch.where(counts > 0, counts.sum() / counts.clamp(min=1), torch.zeros_like(counts))
-    sample_w = class_w[y]
-    sample_w[:len(new_labels)] *= recipe.new_weight
+    # Class weights over groups: each grasp's examples, and the new ones as a group of their
+    # own if new_group (index len(GRASPS)). A new example and its copies count as one.
+    group = y.clone()
+    if recipe.new_group:
+        group[:n_new] = len(GRASPS)
+    mass = torch.ones(len(y))
+    mass[:n_new] = 1.0 / (copies + 1)
+    counts = torch.bincount(group, weights=mass, minlength=len(GRASPS) + 1).float()
+    class_w = torch.where(counts > 0, counts.sum() / counts.clamp(min=1e-9),
+                          torch.zeros_like(counts))
+    sample_w = class_w[group] * mass
+    sample_w[:n_new] *= recipe.new_weight
     sample_w = sample_w / sample_w.sum()
     head = out.head
     anchor = [p.detach().clone() for p in head.parameters()]
     with torch.no_grad():
         soft = torch.softmax(head(feats), dim=1)
-        soft[:len(new_labels)] = nn.functional.one_hot(
-            torch.as_tensor(new_labels), len(GRASPS)).float()
+        soft[:n_new] = nn.functional.one_hot(torch.as_tensor(new_labels), len(GRASPS)).float()
     opt = torch.optim.Adam(head.parameters(), lr=recipe.lr)
     for _ in range(recipe.steps):
         logp = torch.log_softmax(head(feats), dim=1)
