@@ -192,3 +192,17 @@ def test_adaptation_refuses_a_bad_recipe(field, value, words):
     x = np.zeros((2, 6, 60, 80), np.float32)
     with pytest.raises(ValueError, match=words):  # before any work
         adapt(None, x, [0, 1], x, [0, 1], recipe)
+
+
+def test_the_cnn_recipe_fits_the_new_object_closer_than_the_anchored_one():
+    base, x_old, y_old, x_new, y_new = _adapt_setup()
+    x_test, y_test, _ = _data(('011_banana',), 8, seed=8)
+
+    def p_banana(recipe):
+        model = adapt(base, x_new, y_new, x_old, y_old, recipe)
+        model.temperature = 1.0
+        return evaluate(model, x_test, y_test)['mean_true_posterior']
+    cnn, anchored = adapt_recipe_for('cnn'), AdaptRecipe()
+    assert cnn.anchor < anchored.anchor and cnn.steps > anchored.steps
+    assert p_banana(cnn) > p_banana(anchored) + 0.02
+    assert adapt_recipe_for('paper_mlp') == AdaptRecipe(new_weight=4.0)  # measured as it was

@@ -57,7 +57,11 @@ class Recipe:
 
 @dataclass
 class AdaptRecipe:
-    """How to adapt a trained network to new examples (output layer only)."""
+    """How to adapt a trained network to new examples (output layer only).
+
+    The defaults are the paper MLP's recipe and the CNN's before 22 Dec; adapt_recipe_for
+    gives each architecture its own.
+    """
 
     steps: int = 200
     lr: float = 0.01
@@ -127,14 +131,33 @@ PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_dec
                       augment=False)
 
 
-def adapt_recipe_for(architecture, seed=0):
-    """Return the adaptation recipe of an architecture.
+#: The CNN's output layer is refitted without the pull towards the old one (anchor 0) for
+#: 800 steps; replay of every old example with distillation keeps what it knew. On 4
+#: validation folds of the scene-version-2 pool (bench_vision --validate 4, shapes backbone),
+#: wrong of 840 at the end of adaptation, seeds 0 / 1: 25 / 31 against 38 / 49 with anchor
+#: 0.05 and 200 steps (the old recipe, AdaptRecipe()'s defaults); banana after 20 examples
+#: 5 / 8 of 120 against 25 / 26 (from-scratch features: 11 / 16); the dice, 9 / 8 wrong
+#: before the banana, at worst 12 / 11 against 15 / 16, at the end 10 / 8 against 15 / 16.
+#: The anchor had held the layer near the six-object one, which neither learnt the banana
+#: nor kept the dice (the banana's tripod took dice views). Measured on the same folds, not
+#: adopted (wrong at the end, seed 0 / seed 1): anchor 0 with 200 steps 31 / 30, banana
+#: 8 / 12; 400 steps 27 / 29, banana 8 / 10; 1600 steps 24 / 33 (and twice the time); anchor
+#: 0.01 34 / 40, banana 12 / 17; 4 or 8 augmented copies of each new example (new_copies,
+#: seed 0) 38 and 38, banana 25 (no change; with anchor 0 and 400 steps 27 / 36); the new
+#: examples as a class of their own (new_group, seed 0) banana 9 but dice 28 wrong at the end
+#: (with anchor 0: 35 / 36, dice 16 / 13); with anchor 0 and 200 steps, distill 0.95 29 / 31
+#: and 0.5 30 / 36 against 31 / 30 with 0.8. The paper's MLP keeps the recipe it was
+#: benchmarked with (new examples 4x, anchor 0.05, 200 steps), without whose weight it
+#: learns the new object far slower; not measured with anchor 0.
+CNN_ADAPT_ANCHOR = 0.0
+CNN_ADAPT_STEPS = 800
 
-    The CNN weights new examples like old ones (measured: fewest points lost on other
-    objects, banana still >= 90 % after 20); the paper's MLP keeps the 4x weight it was
-    benchmarked with, without which it learns the new object far slower.
-    """
-    return AdaptRecipe(new_weight=4.0 if architecture == 'paper_mlp' else 1.0, seed=seed)
+
+def adapt_recipe_for(architecture, seed=0):
+    """Return the adaptation recipe of an architecture (see CNN_ADAPT_ANCHOR)."""
+    if architecture == 'paper_mlp':
+        return AdaptRecipe(new_weight=4.0, seed=seed)
+    return AdaptRecipe(anchor=CNN_ADAPT_ANCHOR, steps=CNN_ADAPT_STEPS, seed=seed)
 
 
 def recipe_for(architecture):
@@ -461,10 +484,11 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     """Return a copy of `model` whose output layer is refitted to new and old examples.
 
     The feature layers stay fixed, so what the network has learnt about other objects is
-    kept; the output layer is refitted on the new examples (weighted by new_weight) together
-    with the old ones (all of them up to max_replay, class-balanced beyond), with class
-    weights and a pull towards the previous output layer. Cost: one forward pass per example
-    plus a few hundred steps on small feature vectors.
+    kept; the output layer is refitted on the new examples (weighted by new_weight, with
+    new_copies augmented copies of each) together with the old ones (all of them up to
+    max_replay, class-balanced beyond), with class weights, distillation towards the
+    previous layer's outputs on the old examples and a pull (anchor) towards its weights.
+    Cost: one forward pass per example plus a few hundred steps on small feature vectors.
     """
     recipe = recipe or AdaptRecipe()
     recipe.check()
@@ -506,15 +530,19 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     with torch.no_grad():
         soft = torch.softmax(head(feats), dim=1)
         soft[:n_new] = nn.functional.one_hot(torch.as_tensor(new_labels), len(GRASPS)).float()
+        # The loss as one weighted sum over (example, grasp): each example's weight times
+        # (1 - distill) on its label plus distill on the old head's soft output (one-hot for
+        # the new ones), computed once, so a step costs a few small operations.
+        target = nn.functional.one_hot(y, len(GRASPS)).float()
+        if recipe.distill > 0:
+            target = (1 - recipe.distill) * target + recipe.distill * soft
+        target = target * sample_w[:, None]
     opt = torch.optim.Adam(head.parameters(), lr=recipe.lr)
     for _ in range(recipe.steps):
-        logp = torch.log_softmax(head(feats), dim=1)
-        per = -logp.gather(1, y[:, None])[:, 0]
-        if recipe.distill > 0:
-            per = (1 - recipe.distill) * per - recipe.distill * (soft * logp).sum(1)
-        loss = (per * sample_w).sum()
-        loss = loss + recipe.anchor * sum(((p - a) ** 2).sum()
-                                          for p, a in zip(head.parameters(), anchor))
+        loss = -(target * torch.log_softmax(head(feats), dim=1)).sum()
+        if recipe.anchor > 0:
+            loss = loss + recipe.anchor * sum(((p - a) ** 2).sum()
+                                              for p, a in zip(head.parameters(), anchor))
         if not torch.isfinite(loss):
             raise RuntimeError(f'adaptation diverged (loss {float(loss)})')
         opt.zero_grad()
