@@ -36,7 +36,7 @@ import numpy as np
 from amph_language.dcg import load_corpus
 from amph_language.nlu import Understander
 from amph_language.parser import normalise
-from amph_language.speech import (add_noise, KWS_THRESHOLDS, SpeechRecognizer,
+from amph_language.speech import (add_noise, EDGE_THRESHOLDS, KWS_THRESHOLDS, SpeechRecognizer,
                                   VERIFY_THRESHOLDS, VOICE_CORRECTIONS, VOICE_HEADS)
 from amph_language.synth import synthesise as _synthesise
 from benchlib import machine, save_figure, write_json
@@ -246,8 +246,38 @@ def verify_score(rec, heard, sweep):
 def tail_fields(heard):
     """The open-vocabulary rival's figures of a SpeechResult (lm_rival, tail_verify on)."""
     return {'lm_heard': heard.lm_heard, 'lm_rival': heard.lm_rival,
-            'tail_verify': heard.tail_verify}
+            'tail_verify': heard.tail_verify, 'lead_speech_s': heard.lead_speech_s,
+            'keyword_speech_s': heard.keyword_speech_s, 'trail_speech_s': heard.trail_speech_s,
+            'word_speech_s': heard.word_speech_s}
 
+
+def path_segments(rec, heard):
+    """The (word, start, end frame) path of a command that reached the edge check, else None."""
+    return [list(seg) for seg in rec.last_seg] if heard.lead_speech_s is not None else None
+
+
+def edge_sweep(rows, oog, other, reading=(), combined=None):
+    """What refusing commands with speech before / in / after the keyword's path would leave.
+
+    Counted on what this run acted on (lead_speech_s, keyword_speech_s, trail_speech_s: the
+    recogniser fills them for every command that reaches the check; run with the checks
+    off). One row per measure and threshold of speech.EDGE_THRESHOLDS; `combined`
+    ({measure: threshold}) adds a row with all of them at once.
+    """
+    def keep(o, limits):
+        return all((o.get(key) or 0.0) <= t for key, t in limits.items())
+
+    sets = [{key: t} for key, ths in EDGE_THRESHOLDS.items() for t in ths]
+    if combined:
+        sets.append(dict(combined))
+    return [{'limits': limits, **trade_row(rows, oog, other, reading,
+                                           lambda o, limits=limits: keep(o, limits))}
+            for limits in sets]
+
+
+#: What --edge-sweep also counts with all three edge checks at once (the shipped ones).
+EDGE_COMBINED = {'lead_speech_s': 0.2, 'keyword_speech_s': 0.65, 'trail_speech_s': 0.5,
+                 'word_speech_s': 0.18}
 
 #: Thresholds --rival-sweep prints the trade of (lm_rival, tail_verify).
 RIVAL_THRESHOLDS = {'lm_rival': (16.0, 18.0, 20.0, 22.0, 24.0, 26.0, 28.0),
@@ -279,7 +309,8 @@ def run_utterance(rec, nlu, sentence, expected, cond, seed, second=None, sweep=F
                'decode_cpu_s': time.thread_time() - cpu0, 'reason': heard.reason,
                'rival': heard.rival, 'rival_value': heard.rival_value,
                'keyword_s': rec.keyword_seconds() if heard.keyword else None, 'kws': None,
-               'verify': verify_score(rec, heard, vsweep), **tail_fields(heard)}
+               'verify': verify_score(rec, heard, vsweep), **tail_fields(heard),
+               'segments': path_segments(rec, heard)}
     if heard.accepted and sweep:
         outcome['kws'] = kws_levels(rec, audio, heard)
     if not heard.accepted:
@@ -325,6 +356,12 @@ def miss_kind(reason):
         return 'low confidence'
     if reason.startswith('not verified'):
         return 'not verified'
+    if reason.startswith(('keyword not at the start', 'speech before')):
+        return 'speech before the command'
+    if reason.startswith('speech after'):
+        return 'speech after the command'
+    if reason.startswith('word drawn out'):
+        return 'word drawn out'
     if reason.startswith('no keyword'):
         return 'no keyword'
     if reason.startswith('incomplete'):
@@ -500,7 +537,7 @@ def out_of_grammar(rec, nlu, conditions, second=None, phrases=None, seed=50000,
                         'verify': verify_score(r_, heard, vsweep and action is not None),
                         'unverified': unaligned_command(r_, nlu, heard, 'not verified'),
                         'second': second_opinion(r_, second, nlu, audio, action),
-                        **tail_fields(heard)})
+                        **tail_fields(heard), 'segments': path_segments(r_, heard)})
     return oog
 
 
@@ -668,6 +705,11 @@ def main(argv=None):
                          'rival (lm_rival) and the tail phone loop (tail_verify) at each of '
                          'RIVAL_THRESHOLDS would leave; run it with --recognizer '
                          '\'{"lm_rival": -1e9, "tail_verify": -1e9}\'')
+    ap.add_argument('--edge-sweep', action='store_true',
+                    help='also read the enrollment script and print what refusing commands '
+                         'with speech before their keyword (max_lead_speech_s) or after their '
+                         'last word (max_trail_speech_s) at each of speech.EDGE_THRESHOLDS '
+                         'would leave; run it with both checks off (the default before)')
     ap.add_argument('--out', default=None,
                     help='JSON output (default out/bench/language.json, or language_tuning'
                          '.json with --set tuning)')
@@ -828,10 +870,10 @@ def main(argv=None):
     for o in other_actions:
         print(f"   other speech {o['spoken']!r} ({o['voice']} {o['speed']} {o['noise']}) heard "
               f"{o['heard']!r} -> {o['action']}")
-    rsweep = args.rival_sweep
-    script = (script_reading(under, nlu, conditions, vsweep) if sweep or vsweep or rsweep
-              else [])
-    if sweep or vsweep or rsweep:
+    rsweep, esweep = args.rival_sweep, args.edge_sweep
+    script = (script_reading(under, nlu, conditions, vsweep)
+              if sweep or vsweep or rsweep or esweep else [])
+    if sweep or vsweep or rsweep or esweep:
         print(f"the enrollment script read as commands (clean, no keyword): "
               f"{sum(1 for o in script if o['action'])} of {len(script)} acted")
     kws = kws_trade(rows, oog, other, script) if sweep else None
@@ -855,6 +897,18 @@ def main(argv=None):
                   f"{t['oog_speech_actions']}, other speech {t['other_speech_actions']} "
                   f"({t['other_speech_actions_clean']} clean), enrollment script "
                   f"{t['reading_actions']}")
+    etrade = edge_sweep(rows, oog, other, script, EDGE_COMBINED) if esweep else None
+    if etrade is not None:
+        print('acting, without retry, on what this run acted on when its seconds of speech '
+              'before the keyword (lead_speech_s), in it (keyword_speech_s) and after the '
+              'last word (trail_speech_s) are at most:')
+        for t in etrade:
+            limits = ', '.join(f'{k} <= {v:g}' for k, v in t['limits'].items())
+            print(f"   {limits:58s}: trained {t['trained_success_pct']:5.1f}%, untrained "
+                  f"{t['untrained_success_pct']:5.1f}%, right lost {t['right_lost']}, wrong "
+                  f"left {t['wrong_left']}, out-of-grammar {t['oog_speech_actions']}, other "
+                  f"speech {t['other_speech_actions']} ({t['other_speech_actions_clean']} "
+                  f"clean), enrollment script {t['reading_actions']}")
     vtrade = verify_trade(rows, oog, other, script) if vsweep else None
     if vtrade is not None:
         print('verifying, without retry, what this run acted on (verification score >= t):')
@@ -923,6 +977,7 @@ def main(argv=None):
            'reading_actions': reading,
            'enroll_options': json.loads(args.enroll) if args.enroll else None,
            'kws_trade': kws, 'verify_trade': vtrade, 'rival_sweep': rtrade,
+           'edge_sweep': etrade,
            'other_speech_actions': other_actions,
            'script_reading': script,
            'sentences': rows, 'out_of_grammar_speech': oog, 'other_speech': other,

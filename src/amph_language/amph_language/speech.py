@@ -33,8 +33,14 @@ an unconstrained phone loop's (pocketsphinx's allphone search) on the same audio
 speech that the grammar search forced onto a command, a spoken "hand" in it too, fits its
 words worse than it fits a phone loop; the audio after the keyword is then verified alone
 the same way (TAIL_VERIFY). An open-vocabulary rival (the shipped general English LM on that
-audio, lm_rival) is an option, off. Streams are cut into utterances by Endpointer, whose
-speech gate adapts to the background noise level. No network, no downloads.
+audio, lm_rival) is an option, off. Last, the speech around and inside the command's words
+is checked (speech_frames, a level gate relative to the utterance): speech before the
+keyword, more in the keyword's segment than a spoken keyword holds, speech after the last
+word, or a word holding far more speech per phone than spoken ones mean the grammar search
+forced the words of an everyday sentence onto a command (MAX_LEAD_SPEECH_S,
+MAX_KEYWORD_SPEECH_S, MAX_TRAIL_SPEECH_S, MAX_WORD_SPEECH_S). Streams are cut into
+utterances by Endpointer, whose speech gate adapts to the background noise level. No
+network, no downloads.
 """
 
 from dataclasses import dataclass
@@ -140,6 +146,34 @@ VERIFY_THRESHOLDS = (-2.0, 0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 TAIL_VERIFY = 3.0
 LM_OPTIONS = {'fwdflat': False, 'bestpath': False, 'beam': 1e-35, 'wbeam': 1e-25,
               'pbeam': 1e-35, 'topn': 2}
+
+#: Speech around a command's words (SpeechRecognizer max_lead_speech_s, max_keyword_speech_s,
+#: max_trail_speech_s, max_word_speech_s):
+#: a 10 ms frame of the utterance is speech when its RMS level is at least EDGE_FACTOR times
+#: the utterance's background (its EDGE_QUANTILE-th percentile frame level) and at least
+#: EDGE_PEAK times its loud level (the 95th percentile), see speech_frames. The grammar
+#: search absorbs the words of an everyday sentence around the ones it forces onto a command
+#: into the silence before the keyword ("Give me a" of "Give me a hand with ...") or after
+#: the command's last word; lead_speech_s / trail_speech_s count those speech frames.
+#: keyword_speech_s counts those in the keyword's own segment ("My hand hurts after carrying"
+#: under one "hand"), word_speech_s the speech per phone of the most drawn-out command word
+#: ("the" over "it is going"). The defaults (MAX_*), chosen on the tuning voices (bench_language
+#: .py --set tuning --edge-sweep, on a run with them off): right commands reached at most 0.12
+#: s before the keyword, 0.53 s in it, 0.34 s after the last word and 0.125 s per phone (but
+#: "no", "please"); the two everyday sentences acted on there had 0.87 s in the keyword and
+#: 0.235 s per phone. Everyday sentences acted on 2 -> 0 of 200, no right command lost (see
+#: the package README). EDGE_THRESHOLDS: what --edge-sweep prints the trade of.
+EDGE_FACTOR = 2.0
+EDGE_QUANTILE = 10.0
+EDGE_PEAK = 0.1
+MAX_LEAD_SPEECH_S = 0.2
+MAX_KEYWORD_SPEECH_S = 0.65
+MAX_TRAIL_SPEECH_S = 0.5
+MAX_WORD_SPEECH_S = 0.18
+EDGE_THRESHOLDS = {'lead_speech_s': (0.1, 0.15, 0.2, 0.3, 0.4),
+                   'keyword_speech_s': (0.55, 0.6, 0.65, 0.7, 0.8),
+                   'trail_speech_s': (0.3, 0.4, 0.5, 0.6),
+                   'word_speech_s': (0.14, 0.16, 0.18, 0.2, 0.22)}
 
 #: File (in data/) of pronunciation variants the shipped en-us dictionary lacks.
 PRONUNCIATIONS = 'pronunciations.txt'
@@ -286,6 +320,61 @@ def force_align(d, audio, text, cmn=None):
     return hyp if hyp is not None and hyp.hypstr.split() == text.split() else None
 
 
+def speech_frames(audio, factor=EDGE_FACTOR, quantile=EDGE_QUANTILE, peak=EDGE_PEAK):
+    """Return a bool per 10 ms frame (160 samples) of int16 `audio`: is it speech-loud.
+
+    A frame is speech when its RMS level is at least `factor` times the background (the
+    `quantile`-th percentile of the utterance's frame levels) and at least `peak` times the
+    utterance's loud level (its 95th percentile): relative to the utterance itself, so the
+    microphone's gain does not matter, and in steady noise the background rises with it.
+    """
+    x = np.asarray(audio, dtype=np.float64)
+    n = x.size // (RATE // 100)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    levels = np.sqrt(np.mean(x[:n * (RATE // 100)].reshape(n, -1) ** 2, axis=1))
+    floor = float(np.percentile(levels, quantile))
+    loud = float(np.percentile(levels, 95.0))
+    return levels >= max(factor * floor, peak * loud, 1.0)
+
+
+def edge_speech(segments, frames):
+    """Return seconds of speech before the path's first word, in it and after its last word.
+
+    segments: the path's (word, start frame, end frame) at 100 frames a second, fillers
+    ("<sil>", "[NOISE]") included; frames: speech_frames of the same audio. The first word
+    is the keyword when the path has one. (None, None, None) when the path has no word.
+    """
+    words = [(s, e) for w, s, e in segments if not w.startswith(('<', '['))]
+    if not words:
+        return None, None, None
+    (first, first_end), last = words[0], words[-1][1]
+    frames = np.asarray(frames, dtype=bool)
+    return (float(np.sum(frames[:max(0, first)])) / 100.0,
+            float(np.sum(frames[max(0, first):first_end + 1])) / 100.0,
+            float(np.sum(frames[last + 1:])) / 100.0)
+
+
+def word_speech(segments, frames, phones, skip=1, exclude=()):
+    """Return (seconds of speech per phone, word) of the path's most drawn-out word.
+
+    segments, frames: as edge_speech; phones: {dictionary word as in the segments, e.g.
+    'the(2)': number of phones}; the first `skip` words (the keyword) and the words of
+    `exclude` (interjections, drawn out before a comma: "no, a tripod grasp") are not
+    counted. (None, '') when no word is left.
+    """
+    frames = np.asarray(frames, dtype=bool)
+    words = [(w, s, e) for w, s, e in segments if not w.startswith(('<', '['))][skip:]
+    best = (None, '')
+    for w, s, e in words:
+        if _base_word(w) in exclude or not phones.get(w):
+            continue
+        per = float(np.sum(frames[max(0, s):e + 1])) / 100.0 / phones[w]
+        if best[0] is None or per > best[0]:
+            best = (per, _base_word(w))
+    return best
+
+
 @dataclass
 class SpeechResult:
     """What the recogniser heard in one utterance."""
@@ -303,6 +392,10 @@ class SpeechResult:
     lm_heard: str = None          # the open-vocabulary LM's words after the keyword (lm_rival)
     lm_rival: float = None        # (command alignment - LM path) per frame (None: not computed)
     tail_verify: float = None     # (command alignment - phone loop) per frame after the keyword
+    lead_speech_s: float = None   # speech before the path's first word (s; edge_speech)
+    keyword_speech_s: float = None  # speech in the path's first word, the keyword (s)
+    word_speech_s: float = None   # speech per phone of the most drawn-out command word (s)
+    trail_speech_s: float = None  # speech after the path's last word (s)
 
     def to_dict(self):
         """Return the fields as a dict."""
@@ -382,7 +475,10 @@ class SpeechRecognizer:
                  mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
                  kws_margin_s=KWS_MARGIN_S, verify_threshold=VERIFY_THRESHOLD,
                  verify_ds=VERIFY_DS, corrections=None, lm_rival=None, tail_verify=TAIL_VERIFY,
-                 lm_options=None, **options):
+                 lm_options=None, max_lead_speech_s=MAX_LEAD_SPEECH_S,
+                 max_trail_speech_s=MAX_TRAIL_SPEECH_S,
+                 max_keyword_speech_s=MAX_KEYWORD_SPEECH_S,
+                 max_word_speech_s=MAX_WORD_SPEECH_S, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -468,6 +564,26 @@ class SpeechRecognizer:
         by default, chosen on the tuning voices; None = no such check (the default before).
         Both fill SpeechResult's lm_rival / tail_verify when on (a very low threshold
         measures without turning anything away).
+        max_lead_speech_s, max_trail_speech_s: a command is acted on only when the audio
+        before its path's first word (the keyword) holds at most max_lead_speech_s seconds
+        of speech-loud frames (speech_frames; reason "keyword not at the start") and the
+        audio after its last word at most max_trail_speech_s (reason "speech after the
+        command"); no retry. The grammar search absorbs the rest of an everyday sentence
+        into the silence around the words it forced onto a command ("Give me a" before the
+        "hand" of "Give me a hand with these heavy boxes please").
+        max_keyword_speech_s: likewise, at most this much speech in the keyword's own
+        segment (reason "keyword not at the start"): the search stretched the keyword over
+        "My hand hurts after carrying" (0.87 s of speech; a spoken "hand" holds 0.2-0.55).
+        max_word_speech_s: likewise, no word of the command after the keyword (but an
+        interjection: "no", "please") may hold more than this many seconds of speech per
+        phone of its pronunciation (reason "word drawn out"): "Hand, I think it is going to
+        rain today" heard as "hand please the cylindrical grip" has a "the" over "it is
+        going" (0.47 s of speech, 0.235 s per phone; in right commands at most 0.125).
+        SpeechResult's lead_speech_s / keyword_speech_s / trail_speech_s / word_speech_s are
+        filled for every command that reaches the check (after the alignment check),
+        whether on or not. None = no such check. The defaults (MAX_LEAD_SPEECH_S 0.2,
+        MAX_KEYWORD_SPEECH_S 0.65, MAX_TRAIL_SPEECH_S 0.5, MAX_WORD_SPEECH_S 0.18) were chosen
+        on the tuning voices (bench_language.py --set tuning --edge-sweep).
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
@@ -497,6 +613,7 @@ class SpeechRecognizer:
         self.last_cmn = None
         self._last_text = ''
 
+        self._phones = {}               # dictionary word ('the(2)') -> number of phones
         self.extra_prons = None
         if pronunciations:
             from amph_language.grammar import data_path
@@ -535,6 +652,13 @@ class SpeechRecognizer:
         self.lm_rival = _finite_or_none(lm_rival, 'lm_rival')
         self.tail_verify = _finite_or_none(tail_verify, 'tail_verify')
         self.lm_options = dict(LM_OPTIONS if lm_options is None else lm_options)
+        self.max_lead_speech_s = _finite_or_none(max_lead_speech_s, 'max_lead_speech_s')
+        self.max_trail_speech_s = _finite_or_none(max_trail_speech_s, 'max_trail_speech_s')
+        self.max_keyword_speech_s = _finite_or_none(max_keyword_speech_s,
+                                                    'max_keyword_speech_s')
+        self.max_word_speech_s = _finite_or_none(max_word_speech_s, 'max_word_speech_s')
+        self._interjections = tuple(w for w, tags in self.grammar.lexicon.items()
+                                    if 'UH' in tags)
         self._lm = None
         if self.lm_rival is not None:
             self.lm_decoder()           # built now: bad options fail here
@@ -555,7 +679,11 @@ class SpeechRecognizer:
     def _make_decoder(self, hmm, words, full_dict, search=True, adapted=True, **options):
         from pocketsphinx import Config, Decoder
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
-            f.write(make_dictionary(words, full_dict, self.extra_prons))
+            text = make_dictionary(words, full_dict, self.extra_prons)
+            f.write(text)
+            for line in text.splitlines():
+                if len(line.split()) > 1:
+                    self._phones[line.split()[0]] = len(line.split()) - 1
             dict_file = f.name
         try:
             if self.mllr and adapted:
@@ -640,6 +768,49 @@ class SpeechRecognizer:
         d.process_raw(audio.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
         return d.hyp()
+
+    def _check_edges(self, audio, result):
+        """Fill result's lead/trail speech; turn the command away when either is too long.
+
+        `audio` is the utterance as given to recognize; the path is the last decode's.
+        """
+        frames = speech_frames(audio)
+        result.lead_speech_s, result.keyword_speech_s, result.trail_speech_s = edge_speech(
+            self.last_seg, frames)
+        words = result.heard.split()
+        what = ('keyword not at the start' if self.keyword and result.keyword
+                else 'speech before the command')
+        if (self.max_lead_speech_s is not None and result.lead_speech_s is not None
+                and result.lead_speech_s > self.max_lead_speech_s):
+            result.accepted, result.text = False, ''
+            result.reason = (f'{what}: {result.lead_speech_s:.2f} s of speech before '
+                             f'{words[0]!r} in {result.heard!r} (> '
+                             f'{self.max_lead_speech_s:g} s)')
+        elif (self.max_keyword_speech_s is not None and result.keyword
+                and result.keyword_speech_s is not None
+                and result.keyword_speech_s > self.max_keyword_speech_s):
+            result.accepted, result.text = False, ''
+            result.reason = (f'keyword not at the start: {result.keyword_speech_s:.2f} s of '
+                             f'speech in the keyword {words[0]!r} of {result.heard!r} (> '
+                             f'{self.max_keyword_speech_s:g} s: more than the keyword was '
+                             'said)')
+        elif (self.max_trail_speech_s is not None and result.trail_speech_s is not None
+                and result.trail_speech_s > self.max_trail_speech_s):
+            result.accepted, result.text = False, ''
+            result.reason = (f'speech after the command: {result.trail_speech_s:.2f} s of '
+                             f'speech after {words[-1]!r} in {result.heard!r} (> '
+                             f'{self.max_trail_speech_s:g} s)')
+        result.word_speech_s, word = word_speech(
+            self.last_seg, frames, self._phones,
+            skip=1 if result.keyword else 0, exclude=self._interjections)
+        if (result.accepted and self.max_word_speech_s is not None
+                and result.word_speech_s is not None
+                and result.word_speech_s > self.max_word_speech_s):
+            result.accepted, result.text = False, ''
+            result.reason = (f'word drawn out: {word!r} in {result.heard!r} holds '
+                             f'{result.word_speech_s:.3f} s of speech per phone (> '
+                             f'{self.max_word_speech_s:g} s: the search stretched it over '
+                             'other words)')
 
     def _rival_check(self, result):
         """Turn the command away when the open-vocabulary rival (or tail loop) fits better."""
@@ -815,6 +986,8 @@ class SpeechRecognizer:
                     heard, result.heard):
                 result.accepted, result.text = False, ''
                 result.reason = f'not aligned: {result.heard!r} does not fit the audio'
+            if result.accepted:
+                self._check_edges(audio, result)
             if result.accepted and self.verify_threshold is not None:
                 self._verify(result)
             if result.accepted and (self.lm_rival is not None
@@ -825,6 +998,8 @@ class SpeechRecognizer:
                     or result.reason.startswith('keyword')
                     or result.reason.startswith('not aligned')
                     or result.reason.startswith('not verified')
+                    or result.reason.startswith(('speech before', 'speech after',
+                                                 'word drawn out'))
                     or (result.reason.startswith('low confidence') and not self.rival_retry)
                     or (self.keyword and not result.keyword and result.heard)):
                 break

@@ -19,9 +19,10 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import Int16MultiArray, String
 
-from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_RIVAL, RATE,
-                                  RETRY_EMPTY, SpeechRecognizer, TAIL_VERIFY,
-                                  VERIFY_THRESHOLD)
+from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_KEYWORD_SPEECH_S,
+                                  MAX_LEAD_SPEECH_S, MAX_RIVAL, MAX_TRAIL_SPEECH_S,
+                                  MAX_WORD_SPEECH_S, RATE, RETRY_EMPTY, SpeechRecognizer,
+                                  TAIL_VERIFY, VERIFY_THRESHOLD)
 
 
 class SpeechNode(Node):
@@ -69,6 +70,25 @@ class SpeechNode(Node):
                         'words score at least this much per 10 ms frame above the LM\'s path '
                         '(logged as "not verified"); <= 0 = no such decode (default: it cost '
                         'right commands, see the package README)'))
+        self.declare_parameter('max_lead_speech_s', float(MAX_LEAD_SPEECH_S or 0.0), d(
+            description='publish a command only when the utterance holds at most this many '
+                        'seconds of speech before the keyword (the wearer addressed the hand '
+                        'first; logged as "keyword not at the start"); <= 0 = no such check'))
+        self.declare_parameter('max_keyword_speech_s', float(MAX_KEYWORD_SPEECH_S or 0.0), d(
+            description='publish a command only when the keyword\'s own word segment holds at '
+                        'most this many seconds of speech (a spoken "hand" holds about 0.2-0.55 '
+                        's; more means the search stretched it over other words; logged as '
+                        '"keyword not at the start"); <= 0 = no such check'))
+        self.declare_parameter('max_word_speech_s', float(MAX_WORD_SPEECH_S or 0.0), d(
+            description='publish a command only when none of its words after the keyword '
+                        '(but "no", "please") holds more than this many seconds of speech per '
+                        'phone of its pronunciation (logged as "word drawn out"); <= 0 = no '
+                        'such check'))
+        self.declare_parameter('max_trail_speech_s', float(MAX_TRAIL_SPEECH_S or 0.0), d(
+            description='publish a command only when the utterance holds at most this many '
+                        'seconds of speech after the command\'s last word (the sentence did '
+                        'not go on; logged as "speech after the command"); <= 0 = no such '
+                        'check'))
         self.declare_parameter('retry_empty', int(RETRY_EMPTY), d(
             description='an utterance in which the search found no path at all is decoded '
                         'again with this many of the retry decoders (what they find is '
@@ -87,6 +107,10 @@ class SpeechNode(Node):
                        verify_threshold=self._verify_threshold(),
                        tail_verify=self._check_threshold('tail_verify'),
                        lm_rival=self._check_threshold('lm_rival'),
+                       max_lead_speech_s=self._check_threshold('max_lead_speech_s'),
+                       max_keyword_speech_s=self._check_threshold('max_keyword_speech_s'),
+                       max_trail_speech_s=self._check_threshold('max_trail_speech_s'),
+                       max_word_speech_s=self._check_threshold('max_word_speech_s'),
                        retry_empty=self._retry_empty())
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''
@@ -180,7 +204,8 @@ class SpeechNode(Node):
                 self.text_pub.publish(String(data=r.text))
                 self.get_logger().info(f'heard {r.text!r} ({r.decode_s * 1e3:.0f} ms for '
                                        f'{r.audio_s:.1f} s)')
-            elif r.reason.startswith(('low confidence', 'not verified')):
+            elif r.reason.startswith(('low confidence', 'not verified', 'keyword not at',
+                                      'speech before', 'speech after', 'word drawn out')):
                 self.get_logger().info(f'not acted on {r.heard!r}: {r.reason}')
             elif r.heard or r.reason:
                 self.get_logger().debug(f'ignored {r.heard!r}: {r.reason}')

@@ -11,6 +11,11 @@ from amph_language.speech import (AudioError, DECIDING, Endpointer, KWS_THRESHOL
                                   VERIFY_THRESHOLD, VOICE_HEADS)
 from amph_language.synth import synthesise
 
+#: The checks of speech around the command's words off (test_speech_edges tests them), for
+#: tests of the checks before them.
+NO_EDGES = dict(max_lead_speech_s=None, max_keyword_speech_s=None, max_trail_speech_s=None,
+                max_word_speech_s=None)
+
 
 @pytest.fixture(scope='module')
 def rec():
@@ -235,6 +240,8 @@ def test_a_partial_path_ending_in_a_verb_is_not_acted_on(rec, monkeypatch):
     monkeypatch.setattr(rec, 'kws_threshold', None)
     monkeypatch.setattr(rec, 'verify_threshold', None)
     monkeypatch.setattr(rec, 'tail_verify', None)
+    for name in NO_EDGES:       # the fake paths below have no word segments of their own
+        monkeypatch.setattr(rec, name, None)
     for heard, accepted in [('hand not fingers open', False), ('hand please release', False),
                             ('hand no stop', True), ('hand power down', True),
                             ('hand no open the hand', True)]:
@@ -419,10 +426,10 @@ def test_keyword_spotter_turns_ordinary_speech_away_and_passes_a_command():
     spoken = synthesise("The meeting was moved to three o'clock on Friday", 'en-us', 130)
     plain = SpeechRecognizer(keyword='hand', kws_threshold=None, min_keyword_s=0.2,
                              verify_threshold=None, heads=None, retry_empty=0,
-                             tail_verify=None)
+                             tail_verify=None, **NO_EDGES)
     assert plain.recognize(spoken).accepted
     rec = SpeechRecognizer(keyword='hand', min_keyword_s=0.2, verify_threshold=None,
-                           heads=None, retry_empty=0, tail_verify=None)
+                           heads=None, retry_empty=0, tail_verify=None, **NO_EDGES)
     assert rec.kws_threshold == KWS_THRESHOLD is not None
     result = rec.recognize(spoken)
     assert not result.accepted and not result.keyword
@@ -459,7 +466,7 @@ def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, nlu):
     # phone loop does
     spoken = synthesise('Give me a hand with these heavy boxes please', 'en-us', 160)
     plain = SpeechRecognizer(keyword='hand', verify_threshold=None, heads=None, retry_empty=0,
-                             tail_verify=None)
+                             tail_verify=None, **NO_EDGES)
     heard = plain.recognize(spoken)
     assert heard.accepted and heard.verify is None, heard
     assert nlu.understand(heard.text).action is not None, heard
@@ -467,7 +474,7 @@ def test_verification_turns_ordinary_speech_with_a_spoken_hand_away(rec, nlu):
     assert off_score is not None and off_score < VERIFY_THRESHOLD
     assert rec.verify_threshold == VERIFY_THRESHOLD is not None
     assert not rec.recognize(spoken).accepted                      # the defaults
-    checked = SpeechRecognizer(keyword='hand', heads=None, retry_empty=0)
+    checked = SpeechRecognizer(keyword='hand', heads=None, retry_empty=0, **NO_EDGES)
     result = checked.recognize(spoken)
     assert not result.accepted and result.text == '', result
     assert result.reason.startswith('not verified'), result

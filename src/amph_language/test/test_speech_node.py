@@ -146,7 +146,8 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
     rclpy.init(context=context)
     try:
         for name in ('max_rival', 'kws_threshold', 'verify_threshold', 'tail_verify',
-                     'lm_rival'):
+                     'lm_rival', 'max_lead_speech_s', 'max_keyword_speech_s',
+                     'max_trail_speech_s', 'max_word_speech_s'):
             try:
                 node = SpeechNode(context=context, parameter_overrides=[
                     Parameter('source', value='topic'), Parameter(name, value=float('nan'))])
@@ -178,6 +179,16 @@ def test_a_nan_threshold_is_refused_not_a_silently_disabled_check():
             Parameter('lm_rival', value=20.0)])
         assert node.recognizer.tail_verify is None and node.recognizer.lm_rival == 20.0
         assert node.recognizer._lm is not None            # built at start: bad options fail
+        node.destroy_node()
+        # the checks of speech around the command's words: a value sets it, <= 0 is off
+        node = SpeechNode(context=context, parameter_overrides=[
+            Parameter('source', value='topic'), Parameter('max_lead_speech_s', value=0.3),
+            Parameter('max_keyword_speech_s', value=0.0),
+            Parameter('max_trail_speech_s', value=0.7),
+            Parameter('max_word_speech_s', value=-1.0)])
+        rec = node.recognizer
+        assert (rec.max_lead_speech_s, rec.max_keyword_speech_s) == (0.3, None)
+        assert (rec.max_trail_speech_s, rec.max_word_speech_s) == (0.7, None)
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)

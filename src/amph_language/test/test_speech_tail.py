@@ -25,11 +25,12 @@ def audio():
 
 
 def test_everyday_speech_the_old_default_acted_on_is_refused(nlu, audio):
-    before = SpeechRecognizer(keyword='hand', tail_verify=None)
+    # the checks of speech around the command's words (test_speech_edges) off: the tail alone
+    before = SpeechRecognizer(keyword='hand', tail_verify=None, max_word_speech_s=None)
     result = before.recognize(audio['everyday'])
     assert result.accepted and result.tail_verify is None, result
     assert nlu.understand(result.text).action is not None, result    # it would have acted
-    rec = SpeechRecognizer(keyword='hand')
+    rec = SpeechRecognizer(keyword='hand', max_word_speech_s=None)
     assert rec.tail_verify == TAIL_VERIFY is not None
     result = rec.recognize(audio['everyday'])
     assert not result.accepted and result.text == '', result
