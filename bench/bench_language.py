@@ -19,6 +19,9 @@ grounding) and speech decoding.
                                   # (spotter thresholds, longer minimum keyword) would leave
     python bench/bench_language.py --set tuning --recognizer '{"verify_threshold": null}' \
         --verify-sweep            # + what utterance verification at each threshold would leave
+    python bench/bench_language.py --set tuning --edge-sweep --recognizer '{"max_lead_speech_s":
+        null, "max_keyword_speech_s": null, "max_trail_speech_s": null, "max_word_speech_s":
+        null}'                    # + what the checks of speech around the words would leave
 
 Decoder settings were chosen on TUNING (other espeak-ng voices, speeds and noise seeds);
 CONDITIONS, the default, are held out (the same ten as the earlier sessions' figures).
