@@ -497,7 +497,8 @@ def adapt_overrides(args):
     flags = {'new_weight': args.adapt_new_weight, 'new_copies': args.adapt_new_copies,
              'steps': args.adapt_steps, 'lr': args.adapt_lr, 'anchor': args.adapt_anchor,
              'distill': args.adapt_distill,
-             'new_group': None if args.adapt_new_group is None else args.adapt_new_group == 'on'}
+             'new_group': None if args.adapt_new_group is None else args.adapt_new_group == 'on',
+             'recalibrate': args.adapt_recalibrate}
     return {name: value for name, value in flags.items() if value is not None}
 
 
@@ -540,6 +541,8 @@ def main(argv=None):
     parser.add_argument('--adapt-anchor', type=float, default=None, help='AdaptRecipe.anchor')
     parser.add_argument('--adapt-distill', type=float, default=None,
                         help='AdaptRecipe.distill')
+    parser.add_argument('--adapt-recalibrate', choices=('off', 'augmented'),
+                        default=None, help='AdaptRecipe.recalibrate (temperature after adapt)')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)

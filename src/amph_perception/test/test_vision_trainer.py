@@ -1,5 +1,7 @@
 """Training learns, the paper protocol splits right, adaptation learns without forgetting."""
 
+import dataclasses
+
 from amph_common import GRASPS
 import numpy as np
 import pytest
@@ -184,6 +186,8 @@ def test_adaptation_can_weigh_the_new_examples_as_a_class_of_their_own():
     ('anchor', -0.1, 'anchor must be a finite number >= 0'),
     ('distill', 1.5, 'distill must be between 0 and 1'),
     ('new_group', 'yes', 'new_group must be True or False'),
+    ('recalibrate', 'yes', 'recalibrate must be one of off, augmented'),
+    ('recalibrate_max', 0, 'recalibrate_max must be a whole number >= 1'),
 ])
 def test_adaptation_refuses_a_bad_recipe(field, value, words):
     recipe = AdaptRecipe(**{field: value})
@@ -206,3 +210,21 @@ def test_the_cnn_recipe_fits_the_new_object_closer_than_the_anchored_one():
     assert cnn.anchor < anchored.anchor and cnn.steps > anchored.steps
     assert p_banana(cnn) > p_banana(anchored) + 0.02
     assert adapt_recipe_for('paper_mlp') == AdaptRecipe(new_weight=4.0)  # measured as it was
+
+
+def test_recalibrating_after_adaptation_brings_confidence_towards_accuracy():
+    base, x_old, y_old, x_new, y_new = _adapt_setup()
+    t_base = base.temperature  # fitted at training time on augmented views
+
+    def gap(model):  # published confidence against accuracy on new views of the examples
+        x = trainer.augmented_views(np.concatenate([x_new, x_old]), 2, seed=11)
+        m = evaluate(model, x, np.tile(np.concatenate([y_new, y_old]), 2))
+        return abs(m['mean_confidence'] - m['accuracy'])
+    cnn = adapt_recipe_for('cnn')
+    assert cnn.recalibrate == 'augmented' and AdaptRecipe().recalibrate == 'off'
+    refit = adapt(base, x_new, y_new, x_old, y_old, cnn)
+    kept = adapt(base, x_new, y_new, x_old, y_old, dataclasses.replace(cnn, recalibrate='off'))
+    assert kept.temperature == t_base and refit.temperature != t_base
+    assert torch.allclose(_head(kept), _head(refit))  # the same layer, only T refitted
+    # The refitted layer's logits grew: the training-time T leaves it overconfident.
+    assert gap(refit) < gap(kept) - 0.02, (gap(refit), gap(kept))

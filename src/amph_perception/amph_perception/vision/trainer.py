@@ -55,6 +55,10 @@ class Recipe:
     feature_lr: float = 1.0
 
 
+#: Where adapt() refits the temperature after the output layer (AdaptRecipe.recalibrate).
+RECALIBRATE = ('off', 'augmented')
+
+
 @dataclass
 class AdaptRecipe:
     """How to adapt a trained network to new examples (output layer only).
@@ -79,6 +83,14 @@ class AdaptRecipe:
     #: inside their grasp's class weight, which an old object of the same grasp shares
     #: (banana and spoon, tripod).
     new_group: bool = False
+    #: After the output layer is refitted, refit the calibration temperature (see
+    #: CNN_ADAPT_RECALIBRATE): 'off' keeps the model's (fitted at training time), 'augmented'
+    #: fits it on one new placement and lighting (augment_batch) of each adaptation example,
+    #: image and mirror as published.
+    recalibrate: str = 'off'
+    #: At most this many examples for recalibrate 'augmented': every new one, and old ones
+    #: spread evenly over the grasps (balanced_replay) for the rest.
+    recalibrate_max: int = 250
 
     def check(self):
         """Raise ValueError naming the first field whose value cannot be used."""
@@ -87,6 +99,9 @@ class AdaptRecipe:
         if int(self.new_copies) != self.new_copies or self.new_copies < 0:
             raise ValueError(f'AdaptRecipe.new_copies must be a whole number >= 0, not '
                              f'{self.new_copies!r}')
+        if int(self.recalibrate_max) != self.recalibrate_max or self.recalibrate_max < 1:
+            raise ValueError(f'AdaptRecipe.recalibrate_max must be a whole number >= 1, not '
+                             f'{self.recalibrate_max!r}')
         if int(self.max_replay) != self.max_replay or self.max_replay < 0:
             raise ValueError(f'AdaptRecipe.max_replay must be a whole number >= 0, not '
                              f'{self.max_replay!r}')
@@ -101,6 +116,9 @@ class AdaptRecipe:
         if not 0 <= self.distill <= 1:
             raise ValueError(f'AdaptRecipe.distill must be between 0 and 1, not '
                              f'{self.distill!r}')
+        if self.recalibrate not in RECALIBRATE:
+            raise ValueError(f'AdaptRecipe.recalibrate must be one of {", ".join(RECALIBRATE)}, '
+                             f'not {self.recalibrate!r}')
         if not isinstance(self.new_group, bool):
             raise ValueError(f'AdaptRecipe.new_group must be True or False, not '
                              f'{self.new_group!r}')
@@ -151,13 +169,27 @@ PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_dec
 #: learns the new object far slower; not measured with anchor 0.
 CNN_ADAPT_ANCHOR = 0.0
 CNN_ADAPT_STEPS = 800
+#: The freely refitted layer's logits grow while the temperature fitted at training time
+#: stays, so the CNN refits it after adapting, on augmented views of up to 250 of the
+#: adaptation examples (the 20 new, the rest replayed old ones). On the 4 validation folds
+#: (out/h37/cal_search.py; ECE of the pooled 840 views, seeds 0 / 1) the published ECE at
+#: the end of adaptation 0.009 / 0.014 against 0.018 / 0.019 with the temperature kept (raw
+#: 0.049 / 0.042), after 20 banana examples 0.014 / 0.016 against 0.019 / 0.026 (raw 0.086 /
+#: 0.079); the temperature rises from 0.32-0.43 to 0.44-0.76; accuracy identical (97.02 /
+#: 96.31 % at the end). 500 examples: 0.012 / 0.013 at the end, 0.012 / 0.020 after 20,
+#: for twice the cost. Fitted on the adaptation examples' own logits (the features and the
+#: layer were trained on them) the temperature falls to its floor 0.05 (published ECE 0.027,
+#: seed 0). Thread CPU per adaptation (20 new, 540 old, interleaved, load 2.3) 1.15 s
+#: against 1.04 s (500 examples 1.55 s); median over the fold runs 1.54 s against 1.01 s.
+CNN_ADAPT_RECALIBRATE = 'augmented'
 
 
 def adapt_recipe_for(architecture, seed=0):
     """Return the adaptation recipe of an architecture (see CNN_ADAPT_ANCHOR)."""
     if architecture == 'paper_mlp':
         return AdaptRecipe(new_weight=4.0, seed=seed)
-    return AdaptRecipe(anchor=CNN_ADAPT_ANCHOR, steps=CNN_ADAPT_STEPS, seed=seed)
+    return AdaptRecipe(anchor=CNN_ADAPT_ANCHOR, steps=CNN_ADAPT_STEPS,
+                       recalibrate=CNN_ADAPT_RECALIBRATE, seed=seed)
 
 
 def recipe_for(architecture):
@@ -549,4 +581,17 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
         loss.backward()
         opt.step()
     out.eval()
+    if recipe.recalibrate == 'augmented':
+        n = len(new_labels) // (copies + 1)
+        pick = balanced_replay(old_labels, max(0, recipe.recalibrate_max - n), rng)
+        both = np.concatenate([new_inputs[:n], old_inputs[pick]])
+        labels = np.concatenate([new_labels[:n], old_labels[pick]])
+        views = augmented_views(both, 1, recipe.seed + 1)
+        # The published views (classifier._views) through the fixed features: the image and,
+        # if the model averages them, its mirror; an embedding pass costs less than logits_of.
+        seen = [views] + ([np.ascontiguousarray(views[..., ::-1])]
+                          if getattr(out, 'flip_average', False) else [])
+        with torch.no_grad():
+            logits = [head(embed_inputs(out, v)).numpy().astype(np.float64) for v in seen]
+        out.temperature = fit_temperature(logits, labels)
     return out
