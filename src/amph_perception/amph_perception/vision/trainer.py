@@ -179,8 +179,11 @@ CNN_ADAPT_STEPS = 800
 #: 96.31 % at the end). 500 examples: 0.012 / 0.013 at the end, 0.012 / 0.020 after 20,
 #: for twice the cost. Fitted on the adaptation examples' own logits (the features and the
 #: layer were trained on them) the temperature falls to its floor 0.05 (published ECE 0.027,
-#: seed 0). Thread CPU per adaptation (20 new, 540 old, interleaved, load 2.3) 1.15 s
-#: against 1.04 s (500 examples 1.55 s); median over the fold runs 1.54 s against 1.01 s.
+#: seed 0). Thread CPU per adaptation, interleaved: 20 new and 540 old 1.15 s against
+#: 1.04 s (500 examples 1.55 s; load 2.3), 20 new and 820 old 1.22 s against 0.97 s (load
+#: 3.0). Held out, run once (100 views/object, seed 0): published ECE at the end 0.013
+#: against 0.027 kept (raw 0.019), after 20 examples 0.021 either way (T 0.383 refitted to
+#: 0.383), the same accuracy at every step.
 CNN_ADAPT_RECALIBRATE = 'augmented'
 
 
