@@ -9,7 +9,7 @@ import torch
 
 from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic, trainer
 from amph_perception.vision.dataset import DatasetStore
-from amph_perception.vision.model_io import model_from_bytes
+from amph_perception.vision.model_io import model_from_bytes, preprocessing_of
 from amph_perception.vision.preprocess import preprocess_batch
 from amph_perception.vision.retrain import RetrainEngine, RetrainError
 from amph_perception.vision.trainer import (adapt, adapt_recipe_for, AdaptRecipe, evaluate,
@@ -104,6 +104,18 @@ def test_engine_full_adapt_versions_and_failures(tmp_path):
     assert out2.version == 'v0002-adapt' and out2.metrics['n_new'] == 3
     assert out2.metrics['base_version'] == 'v0001-full'
     assert versions.latest()[0] == 'v0002-adapt'
+    # The figures of the adapted model (one pass over every example) are what evaluate()
+    # gives the published model on the old, the new and all examples; the CNN's recipe
+    # refits the temperature, and the metrics say so.
+    adapted = model_from_bytes(out2.data)[0]
+    _, x, y, _ = engine._inputs(store.examples(), preprocessing_of(adapted))
+    assert out2.metrics['accuracy'] == pytest.approx(evaluate(adapted, x, y)['accuracy'])
+    assert out2.metrics['ece'] == pytest.approx(evaluate(adapted, x, y)['ece'], abs=1e-6)
+    assert out2.metrics['new_accuracy'] == pytest.approx(
+        evaluate(adapted, x[-3:], y[-3:])['accuracy'])
+    assert out2.metrics['old_accuracy_after'] == pytest.approx(
+        evaluate(adapted, x[:-3], y[:-3])['accuracy'])
+    assert out2.metrics['temperature_source'].startswith('refitted')
     # A failing training keeps the current model.
     engine.epochs = 1
     engine.holdout = 0.99

@@ -11,14 +11,15 @@ import time
 from amph_common import GRASPS
 import numpy as np
 
+from amph_perception.vision.classifier import posteriors_of
 from amph_perception.vision.dataset import load_examples
 from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_to_bytes,
                                              preprocessing_of)
 from amph_perception.vision.preprocess import (channels_of, check_preprocessing, preprocess,
                                                PREPROCESSING)
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, recipe_for,
-                                            train_default, train_paper)
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, metrics_of,
+                                            recipe_for, train_default, train_paper)
 
 
 class RetrainError(Exception):
@@ -141,16 +142,25 @@ class RetrainEngine:
         before = evaluate(model, x_old, y_old) if len(y_old) else None
         recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
         adapted = adapt(model, x_new, y_new, x_old, y_old, recipe)
-        after = evaluate(adapted, x_old, y_old) if len(y_old) else None
-        on_new = evaluate(adapted, x_new, y_new)
-        overall = evaluate(adapted, x, y)
+        # One pass of the adapted model over every example gives all three figures (three
+        # passes took 60 % of the node's adaptation time).
+        post = posteriors_of(adapted, x)
+        n_old = len(y) - n_new
+        after = metrics_of(post[:n_old], y_old) if len(y_old) else None
+        on_new = metrics_of(post[n_old:], y_new)
+        overall = metrics_of(post, y)
+        if recipe.recalibrate == 'off':
+            temperature_source = f'kept from {info.version}'
+        else:
+            temperature_source = (f'refitted on {recipe.recalibrate} views of the adaptation '
+                                  f'examples')
         metrics = dict(overall, mode='adapt', base_version=info.version, n_new=int(n_new),
                        new_accuracy=on_new['accuracy'], skipped=skipped,
                        old_accuracy_before=before['accuracy'] if before else None,
                        old_accuracy_after=after['accuracy'] if after else None,
                        evaluated_on='stored examples (seen in training, not held out)',
                        temperature=float(getattr(adapted, 'temperature', 1.0)),
-                       temperature_source=f'kept from {info.version}')
+                       temperature_source=temperature_source)
         return self._finish('adapt', adapted, metrics, len(y), start, info.architecture)
 
     def _finish(self, kind, model, metrics, n, start, architecture=None):

@@ -371,7 +371,16 @@ def evaluate(model, inputs, labels):
         return {'n': 0, 'accuracy': float('nan'), 'per_class_accuracy': [float('nan')] * k,
                 'confusion': [[0] * k for _ in range(k)], 'mean_true_posterior': float('nan'),
                 'mean_confidence': float('nan'), 'ece': float('nan')}
-    post = posteriors_of(model, np.asarray(inputs, np.float32))
+    return metrics_of(posteriors_of(model, np.asarray(inputs, np.float32)), labels)
+
+
+def metrics_of(post, labels):
+    """Return evaluate()'s metrics from posteriors (N, 6) already computed for `labels`."""
+    labels = np.asarray(labels, np.int64)
+    k = len(GRASPS)
+    if len(labels) == 0:
+        return evaluate(None, (), labels)
+    post = np.asarray(post)
     pred = post.argmax(axis=1)
     conf = np.zeros((k, k), np.int64)
     for t, p in zip(labels, pred):
