@@ -780,26 +780,22 @@ class SpeechRecognizer:
         words = result.heard.split()
         what = ('keyword not at the start' if self.keyword and result.keyword
                 else 'speech before the command')
-        if (self.max_lead_speech_s is not None and result.lead_speech_s is not None
-                and result.lead_speech_s > self.max_lead_speech_s):
-            result.accepted, result.text = False, ''
-            result.reason = (f'{what}: {result.lead_speech_s:.2f} s of speech before '
-                             f'{words[0]!r} in {result.heard!r} (> '
-                             f'{self.max_lead_speech_s:g} s)')
-        elif (self.max_keyword_speech_s is not None and result.keyword
-                and result.keyword_speech_s is not None
-                and result.keyword_speech_s > self.max_keyword_speech_s):
-            result.accepted, result.text = False, ''
-            result.reason = (f'keyword not at the start: {result.keyword_speech_s:.2f} s of '
-                             f'speech in the keyword {words[0]!r} of {result.heard!r} (> '
-                             f'{self.max_keyword_speech_s:g} s: more than the keyword was '
-                             'said)')
-        elif (self.max_trail_speech_s is not None and result.trail_speech_s is not None
-                and result.trail_speech_s > self.max_trail_speech_s):
-            result.accepted, result.text = False, ''
-            result.reason = (f'speech after the command: {result.trail_speech_s:.2f} s of '
-                             f'speech after {words[-1]!r} in {result.heard!r} (> '
-                             f'{self.max_trail_speech_s:g} s)')
+        checks = (
+            (self.max_lead_speech_s, result.lead_speech_s, True,
+             lambda v, lim: f'{what}: {v:.2f} s of speech before {words[0]!r} in '
+                            f'{result.heard!r} (> {lim:g} s)'),
+            (self.max_keyword_speech_s, result.keyword_speech_s, result.keyword,
+             lambda v, lim: f'keyword not at the start: {v:.2f} s of speech in the keyword '
+                            f'{words[0]!r} of {result.heard!r} (> {lim:g} s: more than the '
+                            'keyword was said)'),
+            (self.max_trail_speech_s, result.trail_speech_s, True,
+             lambda v, lim: f'speech after the command: {v:.2f} s of speech after '
+                            f'{words[-1]!r} in {result.heard!r} (> {lim:g} s)'))
+        for limit, value, applies, reason in checks:
+            if limit is not None and applies and value is not None and value > limit:
+                result.accepted, result.text = False, ''
+                result.reason = reason(value, limit)
+                break
         result.word_speech_s, word = word_speech(
             self.last_seg, frames, self._phones,
             skip=1 if result.keyword else 0, exclude=self._interjections)
