@@ -366,11 +366,8 @@ def _has_conv(model):
 def evaluate(model, inputs, labels):
     """Return held-out metrics: accuracy, per-class accuracy, confusion matrix, mean p(true)."""
     labels = np.asarray(labels, np.int64)
-    k = len(GRASPS)
     if len(labels) == 0:
-        return {'n': 0, 'accuracy': float('nan'), 'per_class_accuracy': [float('nan')] * k,
-                'confusion': [[0] * k for _ in range(k)], 'mean_true_posterior': float('nan'),
-                'mean_confidence': float('nan'), 'ece': float('nan')}
+        return metrics_of(np.zeros((0, len(GRASPS))), labels)
     return metrics_of(posteriors_of(model, np.asarray(inputs, np.float32)), labels)
 
 
@@ -379,7 +376,9 @@ def metrics_of(post, labels):
     labels = np.asarray(labels, np.int64)
     k = len(GRASPS)
     if len(labels) == 0:
-        return evaluate(None, (), labels)
+        return {'n': 0, 'accuracy': float('nan'), 'per_class_accuracy': [float('nan')] * k,
+                'confusion': [[0] * k for _ in range(k)], 'mean_true_posterior': float('nan'),
+                'mean_confidence': float('nan'), 'ece': float('nan')}
     post = np.asarray(post)
     pred = post.argmax(axis=1)
     conf = np.zeros((k, k), np.int64)
