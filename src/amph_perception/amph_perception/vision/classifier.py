@@ -73,13 +73,26 @@ class GraspClassifier:
         return posteriors_of(self.model, preprocess_batch(images, self.preprocessing), batch_size)
 
 
+def _view_batch(model, x):
+    """Return (the published views of a batch stacked as one batch, how many views).
+
+    The views are the image and, if the model averages them (`flip_average`), its mirror.
+    """
+    if not getattr(model, 'flip_average', False):
+        return x, 1
+    return torch.cat([x, torch.flip(x, dims=(3,))]), 2
+
+
+def _split_views(out, count):
+    """Split what a view batch gave back into a list of `count` per-view tensors."""
+    n = out.shape[0] // count
+    return [out[i * n:(i + 1) * n] for i in range(count)]
+
+
 def _views(model, x):
     """Return the logits of each view of a batch: the image, and its mirror if the model asks."""
-    if not getattr(model, 'flip_average', False):
-        return [model(x)]
-    n = x.shape[0]
-    logits = model(torch.cat([x, torch.flip(x, dims=(3,))]))
-    return [logits[:n], logits[n:]]
+    batch, count = _view_batch(model, x)
+    return _split_views(model(batch), count)
 
 
 def temperature_of(model):
@@ -89,7 +102,11 @@ def temperature_of(model):
 
 def _softmax(model, x):
     """Calibrated posteriors of a batch: softmax(logits / T), averaged over the views."""
-    views = _views(model, x)
+    return _calibrated_mean(model, _views(model, x))
+
+
+def _calibrated_mean(model, views):
+    """Return softmax(logits / T) averaged over the views, from each view's logits."""
     t = temperature_of(model)
     post = torch.softmax(views[0] / t, dim=1)
     for v in views[1:]:
@@ -122,3 +139,37 @@ def posteriors_of(model, inputs, batch_size=256):
     if not out:
         return np.zeros((0, len(GRASPS)))
     return np.concatenate(out).astype(np.float64)
+
+
+def embed_views(model, inputs, batch_size=256):
+    """Return what the output layer sees of each published view: (N, views, D) float32.
+
+    The network's features do not change when fast adaptation refits the output layer, so
+    these can be computed once and given to `posteriors_from_embeddings` for any model that
+    shares them (the same image and mirror views as `posteriors_of`).
+    """
+    model.eval()
+    out = []
+    with torch.inference_mode():
+        for i in range(0, len(inputs), batch_size):
+            batch, count = _view_batch(model, torch.as_tensor(
+                np.asarray(inputs[i:i + batch_size], np.float32)))
+            out.append(torch.stack(_split_views(model.embed(batch), count), dim=1).numpy())
+    if not out:
+        count = 2 if getattr(model, 'flip_average', False) else 1
+        width = model.head.in_features
+        return np.zeros((0, count, width), np.float32)
+    return np.concatenate(out)
+
+
+def posteriors_from_embeddings(model, embeddings):
+    """Return the posteriors (N, 6) of `posteriors_of` from `embed_views`' (N, views, D)."""
+    e = torch.as_tensor(np.asarray(embeddings, np.float32))
+    if e.ndim != 3 or e.shape[2] != model.head.in_features:
+        raise ValueError(f'embeddings must be (N, views, {model.head.in_features}), not '
+                         f'{tuple(e.shape)}')
+    if len(e) == 0:
+        return np.zeros((0, len(GRASPS)))
+    with torch.inference_mode():
+        post = _calibrated_mean(model, [model.head(e[:, v]) for v in range(e.shape[1])])
+    return post.numpy().astype(np.float64)

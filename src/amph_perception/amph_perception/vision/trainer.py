@@ -523,7 +523,7 @@ def embed_inputs(model, inputs, batch_size=256):
     return torch.cat(out) if out else torch.zeros(0)
 
 
-def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
+def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, features=None):
     """Return a copy of `model` whose output layer is refitted to new and old examples.
 
     The feature layers stay fixed, so what the network has learnt about other objects is
@@ -532,6 +532,9 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     max_replay, class-balanced beyond), with class weights, distillation towards the
     previous layer's outputs on the old examples and a pull (anchor) towards its weights.
     Cost: one forward pass per example plus a few hundred steps on small feature vectors.
+    features: (new, old), the feature layers' output for new_inputs and old_inputs (as
+    embed_inputs gives them, e.g. the first view of classifier.embed_views) to spare that
+    pass; None computes them.
     """
     recipe = recipe or AdaptRecipe()
     recipe.check()
@@ -541,11 +544,18 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
     old_labels = np.asarray(old_labels, np.int64)
     if len(new_labels) == 0:
         raise ValueError('no new examples to adapt from')
+    if features is not None:
+        new_feats, old_feats = (torch.as_tensor(np.asarray(f, np.float32)) for f in features)
+        if len(new_feats) != len(new_labels) or len(old_feats) != len(old_labels):
+            raise ValueError(f'features for {len(new_feats)} new and {len(old_feats)} old '
+                             f'examples, but {len(new_labels)} and {len(old_labels)} given')
     rng = np.random.default_rng(recipe.seed)
     torch.manual_seed(recipe.seed)
     if len(old_labels) > recipe.max_replay:
         keep = balanced_replay(old_labels, recipe.max_replay, rng)
         old_inputs, old_labels = old_inputs[keep], old_labels[keep]
+        if features is not None:
+            old_feats = old_feats[torch.as_tensor(keep)]
     out = copy.deepcopy(model).eval()
     copies = int(recipe.new_copies)
     if copies:  # the new examples first, then their augmented copies, then the old ones
@@ -553,7 +563,11 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None):
                                                                  recipe.seed)])
         new_labels = np.tile(new_labels, copies + 1)
     n_new = len(new_labels)
-    feats = embed_inputs(out, np.concatenate([new_inputs, old_inputs]))
+    if features is None:
+        feats = embed_inputs(out, np.concatenate([new_inputs, old_inputs]))
+    else:  # only the augmented copies, if any, still go through the feature layers
+        copied = [embed_inputs(out, new_inputs[len(new_feats):])] if copies else []
+        feats = torch.cat([new_feats] + copied + [old_feats.reshape(-1, new_feats.shape[1])])
     y = torch.as_tensor(np.concatenate([new_labels, old_labels]))
     # Class weights over groups: each grasp's examples, and the new ones as a group of their
     # own if new_group (index len(GRASPS)). A new example and its copies count as one.
