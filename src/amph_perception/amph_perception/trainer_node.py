@@ -64,6 +64,10 @@ class TrainerNode(Node):
         threads = param('threads', 1, 'torch threads used for training')
         depth = param('history_depth', 100, "examples queued (and, transient local, taken "
                       "from the collector's history on start; those stored already skipped)")
+        self.prepare = param('prepare', True, 'load and embed the stored examples in the '
+                             'background at start and after each retrain, so that fast '
+                             'adaptation does not wait for them (memory: about 120 kB per '
+                             'example)')
         import torch
         torch.set_num_threads(max(1, int(threads)))
         if arch not in ARCHITECTURES:
@@ -93,6 +97,21 @@ class TrainerNode(Node):
         if train_on_start and self.engine.current is None:
             threading.Thread(target=self._train, args=(Retrain.Request.FULL, 0),
                              daemon=True).start()
+        else:
+            self._prepare_in_background()
+
+    def _prepare_in_background(self):
+        if self.prepare:
+            threading.Thread(target=self._prepare, daemon=True).start()
+
+    def _prepare(self):
+        try:
+            n = self.engine.prepare()
+        except (ValueError, RuntimeError, OSError, MemoryError) as exc:
+            self.get_logger().warning(f'could not prepare the stored examples: {exc}')
+            return
+        if n:
+            self.get_logger().info(f'{n} stored examples ready for fast adaptation')
 
     def _start_model(self, initial):
         latest = self.versions.latest()
@@ -144,6 +163,7 @@ class TrainerNode(Node):
             self.get_logger().error(f'retraining failed: {exc}; keeping model {current}')
             return None, f'{exc}; keeping model {current}'
         self._publish(out.version, out.architecture, out.data, out.metrics)
+        self._prepare_in_background()
         acc = out.metrics.get('accuracy')
         acc_text = f'{acc:.3f}' if isinstance(acc, float) else 'not measured'
         cal = out.metrics.get('calibration')

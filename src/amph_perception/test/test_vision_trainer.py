@@ -240,3 +240,68 @@ def test_recalibrating_after_adaptation_brings_confidence_towards_accuracy():
     assert torch.allclose(_head(kept), _head(refit))  # the same layer, only T refitted
     # The refitted layer's logits grew: the training-time T leaves it overconfident.
     assert gap(refit) < gap(kept) - 0.02, (gap(refit), gap(kept))
+
+
+@pytest.mark.parametrize('architecture', ['cnn', 'paper_mlp'])
+def test_posteriors_from_embeddings_are_the_published_posteriors(architecture):
+    from amph_perception.vision.classifier import (embed_views, posteriors_from_embeddings,
+                                                   posteriors_of)
+    x, y, _ = _data(('013_apple', '031_spoon'), 5, seed=8)
+    model = train_default(x, y, Recipe(architecture, epochs=1, batch_size=8), holdout=0).model
+    model.temperature = 1.7
+    feats = embed_views(model, x)
+    views = 2 if architecture == 'cnn' else 1  # the CNN averages each image with its mirror
+    assert feats.shape == (len(x), views, model.head.in_features)
+    assert np.allclose(posteriors_from_embeddings(model, feats), posteriors_of(model, x),
+                       atol=1e-6)
+    assert embed_views(model, x[:0]).shape == (0, views, model.head.in_features)
+    with pytest.raises(ValueError, match='embeddings must be'):
+        posteriors_from_embeddings(model, feats[:, :, :5])
+
+
+@pytest.mark.parametrize('recipe', [adapt_recipe_for('cnn', 0), AdaptRecipe(steps=40),
+                                    AdaptRecipe(steps=40, new_copies=2, max_replay=12)],
+                         ids=['the CNN\'s', 'anchored', 'copies and a replay subset'])
+def test_adaptation_from_given_features_fits_the_same_layer(recipe):
+    from amph_perception.vision.classifier import embed_views
+    base, x_old, y_old, x_new, y_new = _adapt_setup()
+    plain = adapt(base, x_new, y_new, x_old, y_old, dataclasses.replace(recipe))
+    given = adapt(base, x_new, y_new, x_old, y_old, dataclasses.replace(recipe),
+                  features=(embed_views(base, x_new)[:, 0], embed_views(base, x_old)[:, 0]))
+    assert torch.allclose(_head(plain), _head(given), atol=1e-4)
+    assert given.temperature == pytest.approx(plain.temperature, rel=1e-4)
+    with pytest.raises(ValueError, match='features for 3 new'):
+        adapt(base, x_new, y_new, x_old, y_old, recipe,
+              features=(embed_views(base, x_new[:3])[:, 0], embed_views(base, x_old)[:, 0]))
+
+
+def test_engine_embeds_each_stored_example_once_per_feature_layers(tmp_path, monkeypatch):
+    from amph_perception.vision import retrain
+    store = DatasetStore(tmp_path / 'data')
+    engine = RetrainEngine(store, ModelVersions(tmp_path / 'models'), 'cnn', epochs=1,
+                           holdout=0.25)
+    assert engine.prepare() == 0  # no model yet: nothing to prepare
+    synthetic.write_dataset(store, 5, 1, ('013_apple', '009_gelatin_box'))
+    engine.full()
+    embedded = []
+    real = retrain.embed_views
+
+    def counting(model, inputs, *args):
+        embedded.append(len(inputs))
+        return real(model, inputs, *args)
+    monkeypatch.setattr(retrain, 'embed_views', counting)
+    assert engine.prepare() == 10 and embedded == [10]
+    base_key = retrain.features_key(engine.current[0])
+    first = engine.adapt(3)
+    # The adapted model keeps the feature layers, so nothing is embedded again ...
+    assert embedded == [10] and retrain.features_key(engine.current[0]) == base_key
+    for img in synthetic.make_set(2, 9, ('011_banana',), SMALL)[0]:
+        store.add(img, 'tripod')
+    second = engine.adapt(2)
+    assert embedded == [10, 2]  # ... but the two new examples
+    assert second.metrics['n'] == 12 and second.metrics['base_version'] == first.version
+    # A full retrain changes the feature layers: every example is embedded afresh.
+    engine.full()
+    assert retrain.features_key(engine.current[0]) != base_key
+    engine.adapt(2)
+    assert embedded == [10, 2, 12]

@@ -5,21 +5,22 @@ RetrainError with a one-line reason.
 """
 
 from dataclasses import dataclass
+import hashlib
 import threading
 import time
 
 from amph_common import GRASPS
 import numpy as np
 
-from amph_perception.vision.classifier import posteriors_of
+from amph_perception.vision.classifier import embed_views, posteriors_from_embeddings
 from amph_perception.vision.dataset import load_examples
 from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_to_bytes,
                                              preprocessing_of)
 from amph_perception.vision.preprocess import (channels_of, check_preprocessing, preprocess,
                                                PREPROCESSING)
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.trainer import (adapt, adapt_recipe_for, evaluate, metrics_of,
-                                            recipe_for, train_default, train_paper)
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, metrics_of, recipe_for,
+                                            train_default, train_paper)
 
 
 class RetrainError(Exception):
@@ -37,6 +38,24 @@ class Outcome:
     num_examples: int
     metrics: dict
     duration_s: float
+
+
+def features_key(model):
+    """Return a digest of everything but the output layer of `model`, and its preprocessing.
+
+    Models with the same key see every image the same way up to the output layer: fast
+    adaptation's models share their base model's key, so the features of stored examples
+    computed for one serve the next.
+    """
+    head = {id(p) for p in model.head.parameters()}
+    digest = hashlib.sha1(str(preprocessing_of(model)).encode())
+    digest.update(str(bool(getattr(model, 'flip_average', False))).encode())
+    for name, tensor in model.state_dict(keep_vars=True).items():
+        if id(tensor) in head:
+            continue
+        digest.update(name.encode())
+        digest.update(tensor.detach().contiguous().numpy().tobytes())
+    return digest.hexdigest()
 
 
 class RetrainEngine:
@@ -65,7 +84,10 @@ class RetrainEngine:
         self.preprocessing = check_preprocessing(preprocessing or PREPROCESSING)
         self.current = None  # (model, ModelInfo)
         self._cache = {}
-        self._busy = threading.Lock()
+        self._features = {}  # example PNG -> embed_views row, for the model of _features_of
+        self._features_of = None
+        self._busy = threading.Lock()  # held by a training
+        self._data = threading.Lock()  # held while the caches above are filled
 
     def load_current(self, data):
         """Make serialised model bytes the current model (ValueError if invalid)."""
@@ -87,6 +109,42 @@ class RetrainEngine:
             x = np.zeros((0, channels_of(method), 60, 80), np.float32)
         y = np.array([GRASPS.index(e.grasp) for e in kept], np.int64)
         return kept, x, y, len(skipped)
+
+    def _embeddings(self, model, examples, x):
+        """embed_views of the examples' inputs `x` under `model`, computed once per image.
+
+        Only the features of the latest model's layers are kept (a full retrain changes
+        them): about 2.7 kB per example for the CNN.
+        """
+        key = features_key(model)
+        if key != self._features_of:
+            self._features, self._features_of = {}, key
+        todo = [i for i, e in enumerate(examples) if e.png not in self._features]
+        if todo:
+            for i, row in zip(todo, embed_views(model, x[todo])):
+                self._features[examples[i].png] = row
+        if not examples:
+            return embed_views(model, x[:0])
+        return np.stack([self._features[e.png] for e in examples])
+
+    def prepare(self):
+        """Load, preprocess and embed every stored example for the current model; return how many.
+
+        Run it in the background after a model is loaded or trained, so that the next fast
+        adaptation does not spend its first seconds on this (a request meanwhile waits for
+        it, then uses what it made). It also imports what torch's first optimiser of a
+        process imports (torch._dynamo, 2.3 s here).
+        """
+        import torch
+        torch.optim.Adam([torch.zeros(1, requires_grad=True)])
+        with self._data:
+            if self.current is None:
+                return 0
+            model = self.current[0]
+            examples, x, _y, _skipped = self._inputs(self.store.examples(),
+                                                     preprocessing_of(model))
+            self._embeddings(model, examples, x)
+        return len(examples)
 
     def full(self, progress=None):
         """Retrain from scratch on every stored example; return an Outcome."""
@@ -110,7 +168,8 @@ class RetrainEngine:
 
     def _full(self, progress):
         start = time.perf_counter()
-        examples, x, y, skipped = self._inputs(self.store.examples(), self.preprocessing)
+        with self._data:
+            examples, x, y, skipped = self._inputs(self.store.examples(), self.preprocessing)
         if len(y) == 0:
             raise RetrainError('no stored examples to train from')
         recipe = recipe_for(self.architecture)
@@ -134,18 +193,25 @@ class RetrainEngine:
         newest = int(newest) or self.adapt_newest
         model, info = self.current
         # An older model keeps the preprocessing it was trained with (its file says which).
-        examples, x, y, skipped = self._inputs(self.store.examples(), preprocessing_of(model))
-        if len(y) == 0:
-            raise RetrainError('no stored examples to adapt from')
+        with self._data:
+            examples, x, y, skipped = self._inputs(self.store.examples(),
+                                                   preprocessing_of(model))
+            if len(y) == 0:
+                raise RetrainError('no stored examples to adapt from')
+            # The feature layers stay fixed, so one embedding of each stored example (kept
+            # from earlier adaptations of the same features) serves the figures before, the
+            # refit and the figures after: three forward passes over every example were two
+            # thirds of the call.
+            feats = self._embeddings(model, examples, x)
         n_new = min(newest, len(y))
         x_new, y_new, x_old, y_old = x[-n_new:], y[-n_new:], x[:-n_new], y[:-n_new]
-        before = evaluate(model, x_old, y_old) if len(y_old) else None
-        recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
-        adapted = adapt(model, x_new, y_new, x_old, y_old, recipe)
-        # One pass of the adapted model over every example gives all three figures (three
-        # passes took 60 % of the node's adaptation time).
-        post = posteriors_of(adapted, x)
         n_old = len(y) - n_new
+        before = (metrics_of(posteriors_from_embeddings(model, feats[:n_old]), y_old)
+                  if len(y_old) else None)
+        recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
+        adapted = adapt(model, x_new, y_new, x_old, y_old, recipe,
+                        features=(feats[n_old:, 0], feats[:n_old, 0]))
+        post = posteriors_from_embeddings(adapted, feats)
         after = metrics_of(post[:n_old], y_old) if len(y_old) else None
         on_new = metrics_of(post[n_old:], y_new)
         overall = metrics_of(post, y)
