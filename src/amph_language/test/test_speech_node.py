@@ -2,6 +2,7 @@
 
 import threading
 
+from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -12,7 +13,10 @@ import soundfile
 from std_msgs.msg import String
 
 from amph_common.testing import wait_until
-from amph_language.speech import RATE, read_htk_lattice, TAIL_VERIFY
+from amph_language.speech import (KWS_THRESHOLD, MAX_KEYWORD_SPEECH_S, MAX_LEAD_SPEECH_S,
+                                  MAX_RIVAL, MAX_TRAIL_SPEECH_S, MAX_WORD_SPEECH_S, RATE,
+                                  read_htk_lattice, RETRY_EMPTY, TAIL_VERIFY,
+                                  VERIFY_THRESHOLD)
 from amph_language.speech_node import SpeechNode
 from amph_language.synth import synthesise
 
@@ -43,6 +47,115 @@ def open_beside_close(segments):
     links = [f'J={i}\tS={i}\tE={i + 1}\tp={0.6 if i == k else 1.0}' for i in range(len(segs))]
     links.append(f'J={len(segs)}\tS={len(segs) + 1}\tE={k + 1}\tp=0.4')
     return read_htk_lattice('\n'.join(nodes + links))
+
+
+# The node's parameters as people script against them (`ros2 param describe`): name (type) =
+# default, then the description (its lines joined by one space), in the order declared.
+PARAMETERS = """
+source (string) = 'microphone'
+    audio source: microphone, files or topic (/speech/audio)
+files (string_array) = ['']
+    WAV files to recognise when source is "files"
+device (string) = ''
+    sounddevice input device (name or index); empty = default
+keyword (string) = 'hand'
+    word that must precede a command; empty = none needed
+block_s (double) = 0.1
+    microphone block length in seconds
+max_rival (double) = 0.15
+    a command whose deciding word (grasp type, open/close, stop, power down) has a rival
+    command word in the lattice of at least this posterior is not published (logged as "low
+    confidence"); <= 0 = no such check
+kws_threshold (double) = 1e-35
+    confirm the keyword with pocketsphinx's keyphrase search at this threshold (e.g. 1e-30)
+    on the keyword's audio before a command is published (logged as "keyword not
+    confirmed"); <= 0 = no such check
+verify (bool) = True
+    utterance verification: publish a command only when its words, force-aligned to the
+    utterance, score at least verify_threshold per frame against a phone loop on the same
+    audio (logged as "not verified"); false = no such check
+verify_threshold (double) = 1.5
+    the verification score (log units per 10 ms frame, command words against the phone loop)
+    a command needs when verify is true
+tail_verify (double) = 3.0
+    verification of the audio after the keyword: publish a command only when its words,
+    force-aligned to that audio, score at least this much per 10 ms frame against a phone
+    loop on it (logged as "not verified"); <= 0 = no such check
+lm_rival (double) = 0.0
+    open-vocabulary rival: decode the audio after the keyword with pocketsphinx's general
+    English LM and publish a command only when its words score at least this much per 10 ms
+    frame above the LM's path (logged as "not verified"); <= 0 = no such decode (default: it
+    cost right commands, see the package README)
+max_lead_speech_s (double) = 0.2
+    publish a command only when the utterance holds at most this many seconds of speech
+    before the keyword (the wearer addressed the hand first; logged as "keyword not at the
+    start"); <= 0 = no such check
+max_keyword_speech_s (double) = 0.65
+    publish a command only when the keyword's own word segment holds at most this many
+    seconds of speech (a spoken "hand" holds about 0.2-0.55 s; more means the search
+    stretched it over other words; logged as "keyword not at the start"); <= 0 = no such
+    check
+max_word_speech_s (double) = 0.18
+    publish a command only when none of its words after the keyword (but "no", "please")
+    holds more than this many seconds of speech per phone of its pronunciation (logged as
+    "word drawn out"); <= 0 = no such check
+max_trail_speech_s (double) = 0.5
+    publish a command only when the utterance holds at most this many seconds of speech
+    after the command's last word (the sentence did not go on; logged as "speech after the
+    command"); <= 0 = no such check
+retry_empty (integer) = 1
+    an utterance in which the search found no path at all is decoded again with this many of
+    the retry decoders (what they find is verified like any command); 0 = never
+mllr (string) = ''
+    the wearer's speaker transform (sphinx MLLR file written by `ros2 run amph_language
+    enroll`); empty = none. A missing or malformed file is a one-line error and decoding
+    runs unadapted
+"""
+
+
+def expected_parameters():
+    """Return [(name, type, default repr, description)] of PARAMETERS."""
+    out = []
+    for line in PARAMETERS.strip('\n').splitlines():
+        if line.startswith('    '):
+            name, kind, default, text = out[-1]
+            out[-1] = (name, kind, default, f'{text} {line[4:]}' if text else line[4:])
+        else:
+            head, default = line.split(' = ', 1)
+            name, kind = head.split(' (')
+            out.append((name, kind.rstrip(')'), default, ''))
+    return out
+
+
+def test_the_parameters_are_declared_with_the_same_defaults_and_descriptions(monkeypatch):
+    monkeypatch.setattr(SpeechNode, '_open_microphone', lambda self: None)  # the default
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SpeechNode(context=context)
+        got = []
+        for name in node._parameters:
+            if name in ('use_sim_time', 'start_type_description_service'):
+                continue   # every node's own
+            d = node.describe_parameter(name)
+            # nothing but name, type and description: no range, not read-only
+            assert d == ParameterDescriptor(name=name, type=d.type,
+                                            description=d.description), d
+            got.append((name, Parameter.Type(d.type).name.lower(),
+                        repr(node.get_parameter(name).value), d.description))
+        assert got == expected_parameters()
+        # the defaults reach the recogniser as its own defaults
+        rec = node.recognizer
+        assert (rec.keyword, rec.max_rival, rec.kws_threshold, rec.verify_threshold,
+                rec.tail_verify, rec.lm_rival) == ('hand', MAX_RIVAL, KWS_THRESHOLD,
+                                                   VERIFY_THRESHOLD, TAIL_VERIFY, None)
+        assert (rec.max_lead_speech_s, rec.max_keyword_speech_s, rec.max_word_speech_s,
+                rec.max_trail_speech_s) == (MAX_LEAD_SPEECH_S, MAX_KEYWORD_SPEECH_S,
+                                            MAX_WORD_SPEECH_S, MAX_TRAIL_SPEECH_S)
+        assert rec.retry_empty == RETRY_EMPTY and node.mllr == ''
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_an_unsure_command_gives_no_speech_text_and_a_logged_reason(tmp_path):
