@@ -1,0 +1,163 @@
+"""Fast adaptation as the wearer waits for it: /trainer/retrain ADAPT through a running node.
+
+bench_vision.py times the refit itself (trainer.adapt); this times the whole service call of
+a trainer node that keeps its examples on disk, as `ros2 service call /trainer/retrain` sees
+it: listing and loading the stored examples, the before/after figures, the refit, the
+calibration, writing the model version. A six-object model is trained once (the engine's
+full retrain, or --model), then for each setting a fresh node starts on a copy of the
+six-object examples, and new examples of --new-object arrive --per-call at a time, each
+batch followed by one ADAPT call (as the demo's corrections do). The settings are the node's
+`prepare` parameter on (the default: stored examples loaded and embedded in the background
+after start and after each retrain) and off (the first call loads them), run one after the
+other in one process, on an isolated ROS domain.
+
+    python bench/bench_adapt_service.py --data out/render2/train [--model M.safetensors]
+
+Writes out/bench/adapt_service.json.
+"""
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import threading
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from benchlib import machine, write_json  # noqa: E402
+
+
+def six_object_model(data_dir, work, new_object):
+    """Train the six-object model with the engine's full retrain; return its file."""
+    from amph_perception.vision.dataset import DatasetStore
+    from amph_perception.vision.retrain import RetrainEngine
+    from amph_perception.vision.versions import ModelVersions
+    engine = RetrainEngine(DatasetStore(data_dir), ModelVersions(os.path.join(work, 'six')))
+    start = time.perf_counter()
+    out = engine.full()
+    print(f'six-object model {out.version}: {time.perf_counter() - start:.1f} s, accuracy '
+          f'{out.metrics["accuracy"]:.3f} on its held-out split')
+    path = os.path.join(work, 'six.safetensors')
+    with open(path, 'wb') as stream:
+        stream.write(out.data)
+    return path
+
+
+def split_examples(data_dir, new_object, work):
+    """Copy the examples of every object but `new_object` to a folder; return it and the new."""
+    from amph_perception.vision.dataset import DatasetStore, list_examples
+    old_dir = os.path.join(work, 'six-objects')
+    old = DatasetStore(old_dir)
+    new = []
+    for ex in list_examples(data_dir):
+        if ex.object_name == new_object:
+            new.append(ex)
+        else:
+            old.add(ex.image(), ex.grasp, dict(ex.meta))
+    if not new:
+        raise SystemExit(f'bench_adapt_service: no examples of {new_object} in {data_dir}')
+    return old_dir, new
+
+
+def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
+    """Start a trainer node with `prepare`; return the figures of each ADAPT call."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from amph_msgs.srv import Retrain
+    from amph_perception.trainer_node import TrainerNode
+    from amph_perception.vision.dataset import DatasetStore
+
+    root = tempfile.mkdtemp(dir=work)
+    data = os.path.join(root, 'dataset')
+    shutil.copytree(old_dir, data)
+    writer = DatasetStore(data)
+    rclpy.init()
+    node = client_node = executor = None
+    rows = []
+    try:
+        node = TrainerNode(parameter_overrides=[
+            Parameter('dataset_dir', value=data),
+            Parameter('models_dir', value=os.path.join(root, 'models')),
+            Parameter('initial_model', value=model),
+            Parameter('prepare', value=prepare)])
+        client_node = rclpy.create_node('bench_adapt_client')
+        client = client_node.create_client(Retrain, '/trainer/retrain')
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.add_node(client_node)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        if not client.wait_for_service(timeout_sec=10.0):
+            raise SystemExit('bench_adapt_service: /trainer/retrain did not appear')
+        time.sleep(settle_s)  # a wearer's first correction comes well after the node starts
+        for k in range(calls):
+            for ex in new[k * per_call:(k + 1) * per_call]:
+                writer.add(ex.image(), 'pinch' if ex.grasp != 'pinch' else 'tripod',
+                           dict(ex.meta, source='bench'))
+            start = time.perf_counter()
+            future = client.call_async(Retrain.Request(mode=Retrain.Request.ADAPT,
+                                                       newest=per_call))
+            while not future.done():
+                time.sleep(0.005)
+            wall = time.perf_counter() - start
+            res = future.result()
+            if not res.success:
+                raise SystemExit(f'bench_adapt_service: ADAPT failed: {res.message}')
+            rows.append(dict(call=k + 1, examples=len(writer), wall_s=round(wall, 3),
+                             engine_s=round(res.duration_s, 3),
+                             load=round(os.getloadavg()[0], 2)))
+            print(f'  prepare {str(prepare):5s} call {k + 1}: {wall:5.2f} s wall '
+                  f'(engine {res.duration_s:.2f} s, {len(writer)} examples, load '
+                  f'{os.getloadavg()[0]:.1f})', flush=True)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        for n in (node, client_node):
+            if n is not None:
+                n.destroy_node()
+        rclpy.shutdown()
+    return rows
+
+
+def main():
+    """Parse arguments, train or load the six-object model, time both settings."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--data', default='out/render2/train',
+                        help='a rendered dataset (render_dataset --out DIR)')
+    parser.add_argument('--model', help='six-object model file (default: train one)')
+    parser.add_argument('--new-object', default='011_banana')
+    parser.add_argument('--per-call', type=int, default=8,
+                        help='new examples before each call (the demo: 8 corrections)')
+    parser.add_argument('--calls', type=int, default=3)
+    parser.add_argument('--settle', type=float, default=15.0,
+                        help='seconds between node start and the first call')
+    parser.add_argument('--out', default='out/bench/adapt_service.json')
+    args = parser.parse_args()
+    import torch
+    torch.set_num_threads(1)
+    from amph_common.testing import isolate_ros_domain
+    isolate_ros_domain()
+    work = tempfile.mkdtemp(prefix='amph-adapt-service-')
+    try:
+        old_dir, new = split_examples(args.data, args.new_object, work)
+        model = args.model or six_object_model(old_dir, work, args.new_object)
+        # The new object is taught a grasp it is not labelled with in the renders (pinch for
+        # the banana), as the demo's wearer does: a correction, not a confirmation.
+        results = {}
+        for prepare in (True, False):
+            results['prepare' if prepare else 'no_prepare'] = run_setting(
+                prepare, model, old_dir, new, args.per_call, args.calls, work, args.settle)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print('ADAPT service call, wall seconds (goal <= 2 s):')
+    for name, rows in results.items():
+        print(f'  {name:11s} ' + '  '.join(f'{r["wall_s"]:.2f}' for r in rows))
+    write_json({'machine': machine(), 'data': args.data, 'new_object': args.new_object,
+                'per_call': args.per_call, 'settle_s': args.settle, 'settings': results},
+               args.out)
+
+
+if __name__ == '__main__':
+    main()
