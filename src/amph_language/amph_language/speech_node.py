@@ -10,6 +10,7 @@ Only utterances that begin with the keyword (parameter `keyword`, default "hand"
 grammar covers are published, e.g. "hand, perform a pinch grasp" -> "perform a pinch grasp".
 """
 
+import copy
 import math
 import queue
 
@@ -24,6 +25,76 @@ from amph_language.speech import (AudioError, KWS_THRESHOLD, load_wav, MAX_KEYWO
                                   MAX_WORD_SPEECH_S, RATE, RETRY_EMPTY, SpeechRecognizer,
                                   TAIL_VERIFY, VERIFY_THRESHOLD)
 
+# How the node hands a parameter to SpeechRecognizer (as the option of the same name).
+AS_GIVEN = 'as given'
+OFF_AT_ZERO = 'a finite number; <= 0 -> None (the check is off)'
+OFF_WITHOUT_VERIFY = 'a finite number; None when verify is false'
+WHOLE_NUMBER = 'a whole number >= 0'
+
+# The node's parameters, in the order declared (a public interface: `ros2 param describe`):
+# (name, default, how SpeechRecognizer gets it (None: the node's own), description; its lines
+# are joined with one space).
+PARAMETERS = (
+    ('source', 'microphone', None, '''
+        audio source: microphone, files or topic (/speech/audio)'''),
+    ('files', [''], None, '''
+        WAV files to recognise when source is "files"'''),
+    ('device', '', None, '''
+        sounddevice input device (name or index); empty = default'''),
+    ('keyword', 'hand', AS_GIVEN, '''
+        word that must precede a command; empty = none needed'''),
+    ('block_s', 0.1, None, '''
+        microphone block length in seconds'''),
+    ('max_rival', MAX_RIVAL, OFF_AT_ZERO, '''
+        a command whose deciding word (grasp type, open/close, stop, power down) has a rival
+        command word in the lattice of at least this posterior is not published (logged as
+        "low confidence"); <= 0 = no such check'''),
+    ('kws_threshold', KWS_THRESHOLD or 0.0, OFF_AT_ZERO, '''
+        confirm the keyword with pocketsphinx's keyphrase search at this threshold (e.g.
+        1e-30) on the keyword's audio before a command is published (logged as "keyword not
+        confirmed"); <= 0 = no such check'''),
+    ('verify', VERIFY_THRESHOLD is not None, None, '''
+        utterance verification: publish a command only when its words, force-aligned to the
+        utterance, score at least verify_threshold per frame against a phone loop on the same
+        audio (logged as "not verified"); false = no such check'''),
+    ('verify_threshold', float(VERIFY_THRESHOLD or 0.0), OFF_WITHOUT_VERIFY, '''
+        the verification score (log units per 10 ms frame, command words against the phone
+        loop) a command needs when verify is true'''),
+    ('tail_verify', float(TAIL_VERIFY or 0.0), OFF_AT_ZERO, '''
+        verification of the audio after the keyword: publish a command only when its words,
+        force-aligned to that audio, score at least this much per 10 ms frame against a phone
+        loop on it (logged as "not verified"); <= 0 = no such check'''),
+    ('lm_rival', 0.0, OFF_AT_ZERO, '''
+        open-vocabulary rival: decode the audio after the keyword with pocketsphinx's general
+        English LM and publish a command only when its words score at least this much per 10
+        ms frame above the LM's path (logged as "not verified"); <= 0 = no such decode
+        (default: it cost right commands, see the package README)'''),
+    ('max_lead_speech_s', float(MAX_LEAD_SPEECH_S or 0.0), OFF_AT_ZERO, '''
+        publish a command only when the utterance holds at most this many seconds of speech
+        before the keyword (the wearer addressed the hand first; logged as "keyword not at the
+        start"); <= 0 = no such check'''),
+    ('max_keyword_speech_s', float(MAX_KEYWORD_SPEECH_S or 0.0), OFF_AT_ZERO, '''
+        publish a command only when the keyword's own word segment holds at most this many
+        seconds of speech (a spoken "hand" holds about 0.2-0.55 s; more means the search
+        stretched it over other words; logged as "keyword not at the start"); <= 0 = no such
+        check'''),
+    ('max_word_speech_s', float(MAX_WORD_SPEECH_S or 0.0), OFF_AT_ZERO, '''
+        publish a command only when none of its words after the keyword (but "no", "please")
+        holds more than this many seconds of speech per phone of its pronunciation (logged as
+        "word drawn out"); <= 0 = no such check'''),
+    ('max_trail_speech_s', float(MAX_TRAIL_SPEECH_S or 0.0), OFF_AT_ZERO, '''
+        publish a command only when the utterance holds at most this many seconds of speech
+        after the command's last word (the sentence did not go on; logged as "speech after the
+        command"); <= 0 = no such check'''),
+    ('retry_empty', int(RETRY_EMPTY), WHOLE_NUMBER, '''
+        an utterance in which the search found no path at all is decoded again with this many
+        of the retry decoders (what they find is verified like any command); 0 = never'''),
+    ('mllr', '', None, '''
+        the wearer's speaker transform (sphinx MLLR file written by `ros2 run amph_language
+        enroll`); empty = none. A missing or malformed file is a one-line error and decoding
+        runs unadapted'''),
+)
+
 
 class SpeechNode(Node):
     """Publishes recognised commands on /speech/text."""
@@ -31,87 +102,18 @@ class SpeechNode(Node):
     def __init__(self, **kwargs):
         """Declare parameters, build the recogniser and open the audio source."""
         super().__init__('speech', **kwargs)
-        d = ParameterDescriptor
-        self.declare_parameter('source', 'microphone', d(
-            description='audio source: microphone, files or topic (/speech/audio)'))
-        self.declare_parameter('files', [''], d(
-            description='WAV files to recognise when source is "files"'))
-        self.declare_parameter('device', '', d(
-            description='sounddevice input device (name or index); empty = default'))
-        self.declare_parameter('keyword', 'hand', d(
-            description='word that must precede a command; empty = none needed'))
-        self.declare_parameter('block_s', 0.1, d(
-            description='microphone block length in seconds'))
-        self.declare_parameter('max_rival', MAX_RIVAL, d(
-            description='a command whose deciding word (grasp type, open/close, stop, power '
-                        'down) has a rival command word in the lattice of at least this '
-                        'posterior is not published (logged as "low confidence"); <= 0 = '
-                        'no such check'))
-        self.declare_parameter('kws_threshold', KWS_THRESHOLD or 0.0, d(
-            description='confirm the keyword with pocketsphinx\'s keyphrase search at this '
-                        'threshold (e.g. 1e-30) on the keyword\'s audio before a command is '
-                        'published (logged as "keyword not confirmed"); <= 0 = no such check'))
-        self.declare_parameter('verify', VERIFY_THRESHOLD is not None, d(
-            description='utterance verification: publish a command only when its words, '
-                        'force-aligned to the utterance, score at least verify_threshold per '
-                        'frame against a phone loop on the same audio (logged as "not '
-                        'verified"); false = no such check'))
-        self.declare_parameter('verify_threshold', float(VERIFY_THRESHOLD or 0.0), d(
-            description='the verification score (log units per 10 ms frame, command words '
-                        'against the phone loop) a command needs when verify is true'))
-        self.declare_parameter('tail_verify', float(TAIL_VERIFY or 0.0), d(
-            description='verification of the audio after the keyword: publish a command only '
-                        'when its words, force-aligned to that audio, score at least this '
-                        'much per 10 ms frame against a phone loop on it (logged as "not '
-                        'verified"); <= 0 = no such check'))
-        self.declare_parameter('lm_rival', 0.0, d(
-            description='open-vocabulary rival: decode the audio after the keyword with '
-                        'pocketsphinx\'s general English LM and publish a command only when its '
-                        'words score at least this much per 10 ms frame above the LM\'s path '
-                        '(logged as "not verified"); <= 0 = no such decode (default: it cost '
-                        'right commands, see the package README)'))
-        self.declare_parameter('max_lead_speech_s', float(MAX_LEAD_SPEECH_S or 0.0), d(
-            description='publish a command only when the utterance holds at most this many '
-                        'seconds of speech before the keyword (the wearer addressed the hand '
-                        'first; logged as "keyword not at the start"); <= 0 = no such check'))
-        self.declare_parameter('max_keyword_speech_s', float(MAX_KEYWORD_SPEECH_S or 0.0), d(
-            description='publish a command only when the keyword\'s own word segment holds at '
-                        'most this many seconds of speech (a spoken "hand" holds about 0.2-0.55 '
-                        's; more means the search stretched it over other words; logged as '
-                        '"keyword not at the start"); <= 0 = no such check'))
-        self.declare_parameter('max_word_speech_s', float(MAX_WORD_SPEECH_S or 0.0), d(
-            description='publish a command only when none of its words after the keyword '
-                        '(but "no", "please") holds more than this many seconds of speech per '
-                        'phone of its pronunciation (logged as "word drawn out"); <= 0 = no '
-                        'such check'))
-        self.declare_parameter('max_trail_speech_s', float(MAX_TRAIL_SPEECH_S or 0.0), d(
-            description='publish a command only when the utterance holds at most this many '
-                        'seconds of speech after the command\'s last word (the sentence did '
-                        'not go on; logged as "speech after the command"); <= 0 = no such '
-                        'check'))
-        self.declare_parameter('retry_empty', int(RETRY_EMPTY), d(
-            description='an utterance in which the search found no path at all is decoded '
-                        'again with this many of the retry decoders (what they find is '
-                        'verified like any command); 0 = never'))
-        self.declare_parameter('mllr', '', d(
-            description='the wearer\'s speaker transform (sphinx MLLR file written by '
-                        '`ros2 run amph_language enroll`); empty = none. A missing or '
-                        'malformed file is a one-line error and decoding runs unadapted'))
+        for name, default, _, description in PARAMETERS:   # each node its own default list
+            self.declare_parameter(name, copy.copy(default), ParameterDescriptor(
+                description=' '.join(description.split())))
         self.source = self.get_parameter('source').value
         if self.source not in ('microphone', 'files', 'topic'):
             raise ValueError(f'parameter source must be microphone, files or topic, '
                              f'not {self.source!r}')
-        options = dict(keyword=self.get_parameter('keyword').value,
-                       max_rival=self._check_threshold('max_rival'),
-                       kws_threshold=self._check_threshold('kws_threshold'),
-                       verify_threshold=self._verify_threshold(),
-                       tail_verify=self._check_threshold('tail_verify'),
-                       lm_rival=self._check_threshold('lm_rival'),
-                       max_lead_speech_s=self._check_threshold('max_lead_speech_s'),
-                       max_keyword_speech_s=self._check_threshold('max_keyword_speech_s'),
-                       max_trail_speech_s=self._check_threshold('max_trail_speech_s'),
-                       max_word_speech_s=self._check_threshold('max_word_speech_s'),
-                       retry_empty=self._retry_empty())
+        to_recognizer = {AS_GIVEN: lambda name: self.get_parameter(name).value,
+                         OFF_AT_ZERO: self._check_threshold,
+                         OFF_WITHOUT_VERIFY: self._verify_threshold,
+                         WHOLE_NUMBER: self._retry_empty}
+        options = {name: to_recognizer[how](name) for name, _, how, _ in PARAMETERS if how}
         mllr = str(self.get_parameter('mllr').value or '')
         self.mllr = ''
         if mllr:
@@ -163,16 +165,16 @@ class SpeechNode(Node):
         value = self._finite_parameter(name, '<= 0')
         return value if value > 0 else None
 
-    def _verify_threshold(self):
+    def _verify_threshold(self, name):
         """Return the verification threshold (any finite score), None when verify is false."""
-        value = self._finite_parameter('verify_threshold', 'verify:=false')
+        value = self._finite_parameter(name, 'verify:=false')
         return value if self.get_parameter('verify').value else None
 
-    def _retry_empty(self):
+    def _retry_empty(self, name):
         """Return the retry_empty parameter (a whole number >= 0)."""
-        value = self.get_parameter('retry_empty').value
+        value = self.get_parameter(name).value
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ValueError(f'parameter retry_empty must be a whole number >= 0 (0 = never '
+            raise ValueError(f'parameter {name} must be a whole number >= 0 (0 = never '
                              f'retry a path-less utterance), not {value!r}')
         return value
 
