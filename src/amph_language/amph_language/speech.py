@@ -375,6 +375,16 @@ def word_speech(segments, frames, phones, skip=1, exclude=()):
     return best
 
 
+def phone_counts(dictionary):
+    """Return {dictionary word, e.g. 'the(2)': number of phones} of a dictionary's text."""
+    counts = {}
+    for line in dictionary.splitlines():
+        parts = line.split()
+        if len(parts) > 1:
+            counts[parts[0]] = len(parts) - 1
+    return counts
+
+
 @dataclass
 class SpeechResult:
     """What the recogniser heard in one utterance."""
@@ -613,7 +623,6 @@ class SpeechRecognizer:
         self.last_cmn = None
         self._last_text = ''
 
-        self._phones = {}               # dictionary word ('the(2)') -> number of phones
         self.extra_prons = None
         if pronunciations:
             from amph_language.grammar import data_path
@@ -634,7 +643,11 @@ class SpeechRecognizer:
         self.kws_threshold = None if kws_threshold is None else float(kws_threshold)
         if self.kws_threshold is not None and self.keyword:
             self.spotter(self.kws_threshold)   # built now: a bad threshold fails here
-        self.aligner = (self._make_decoder(hmm, words, full_dict, search=False,
+        # the pronunciations of every word the grammar search, the retries and the alignment
+        # checks decode with (ValueError naming the words the shipped dictionary lacks)
+        self._dictionary = make_dictionary(words, full_dict, self.extra_prons)
+        self._phones = phone_counts(self._dictionary)   # 'the(2)' -> number of phones
+        self.aligner = (self._make_decoder(hmm, self._dictionary, search=False,
                                            adapted=self.mllr_check)
                         if check_alignment else None)
         self.verify_threshold = None if verify_threshold is None else float(verify_threshold)
@@ -642,7 +655,6 @@ class SpeechRecognizer:
             raise ValueError(f'verify_threshold must be a finite number or None, not '
                              f'{verify_threshold}')
         self.verify_ds = int(verify_ds)
-        self._verify_words = words
         self._phone_loop = None
         self._verify_aligner = self.aligner
         self.last_align_score = None    # log score of the last alignment check's path
@@ -662,28 +674,33 @@ class SpeechRecognizer:
         self._lm = None
         if self.lm_rival is not None:
             self.lm_decoder()           # built now: bad options fail here
-        self.rival_aligner = (self._make_decoder(hmm, words, full_dict, search=False,
+        self.rival_aligner = (self._make_decoder(hmm, self._dictionary, search=False,
                                                  adapted=self.mllr_check, compallsen=True)
                               if rival_align else None)
-        self.decoder = self._make_decoder(hmm, words, full_dict, wip=float(wip), lw=float(lw),
+        self.decoder = self._make_decoder(hmm, self._dictionary, wip=float(wip), lw=float(lw),
                                           **options)
         self.retry = []
         for extra in retry or ():
             extra = dict(extra)
             dither = float(extra.pop('dither', self.dither))
-            decoder = (self._make_decoder(hmm, words, full_dict,
+            decoder = (self._make_decoder(hmm, self._dictionary,
                                           **{**options, 'wip': float(wip), 'lw': float(lw),
                                              **extra}) if extra else self.decoder)
             self.retry.append((dither, decoder))
 
-    def _make_decoder(self, hmm, words, full_dict, search=True, adapted=True, **options):
+    def _dictionary_of(self, words):
+        """Return the dictionary text of `words` (shipped and extra pronunciations)."""
+        return make_dictionary(words, self._hmm_dict[1], self.extra_prons)
+
+    def _make_decoder(self, hmm, dictionary, search=True, adapted=True, **options):
+        """Return a decoder of the model `hmm` and the `dictionary` text.
+
+        search: with the command grammar's search active; adapted: with the wearer's
+        transform (when there is one); further keyword arguments are pocketsphinx options.
+        """
         from pocketsphinx import Config, Decoder
         with tempfile.NamedTemporaryFile('w', suffix='.dict', delete=False) as f:
-            text = make_dictionary(words, full_dict, self.extra_prons)
-            f.write(text)
-            for line in text.splitlines():
-                if len(line.split()) > 1:
-                    self._phones[line.split()[0]] = len(line.split()) - 1
+            f.write(dictionary)
             dict_file = f.name
         try:
             if self.mllr and adapted:
@@ -701,10 +718,9 @@ class SpeechRecognizer:
         """Return a keyphrase-search decoder of the keyword at `threshold` (cached)."""
         threshold = float(threshold)
         if threshold not in self._spotters:
-            hmm, full_dict = self._hmm_dict
             self._spotters[threshold] = self._make_decoder(
-                hmm, set(self.keyword.split()), full_dict, search=False,
-                keyphrase=self.keyword, kws_threshold=threshold)
+                self._hmm_dict[0], self._dictionary_of(set(self.keyword.split())),
+                search=False, keyphrase=self.keyword, kws_threshold=threshold)
         return self._spotters[threshold]
 
     def lm_decoder(self):
@@ -742,9 +758,8 @@ class SpeechRecognizer:
         if tail.size < RATE // 10 or not text:
             return None, None, None
         if self._verify_aligner is None:
-            hmm, full_dict = self._hmm_dict
             self._verify_aligner = self._make_decoder(
-                hmm, self._verify_words, full_dict, search=False, adapted=self.mllr_check)
+                self._hmm_dict[0], self._dictionary, search=False, adapted=self.mllr_check)
         own = self._log_score(self._force_align(self._verify_aligner, tail, text))
         frames = max(1.0, tail.size / (RATE / 100.0))
         heard = lm_score = loop_score = None
@@ -828,8 +843,8 @@ class SpeechRecognizer:
     def phone_loop(self):
         """Return the verification's phone-loop decoder (allphone search; built once)."""
         if self._phone_loop is None:
-            hmm, full_dict = self._hmm_dict
-            d = self._make_decoder(hmm, set(self.keyword.split()) or {'a'}, full_dict,
+            d = self._make_decoder(self._hmm_dict[0],
+                                   self._dictionary_of(set(self.keyword.split()) or {'a'}),
                                    search=False, ds=self.verify_ds)
             d.add_allphone_file('phones', None)
             d.activate_search('phones')
@@ -865,9 +880,8 @@ class SpeechRecognizer:
         audio = np.ascontiguousarray(audio, dtype=np.int16)
         if own is None:
             if self._verify_aligner is None:
-                hmm, full_dict = self._hmm_dict
                 self._verify_aligner = self._make_decoder(
-                    hmm, self._verify_words, full_dict, search=False, adapted=self.mllr_check)
+                    self._hmm_dict[0], self._dictionary, search=False, adapted=self.mllr_check)
             own = self._log_score(self._force_align(self._verify_aligner, audio, text))
         if own is None:
             return None

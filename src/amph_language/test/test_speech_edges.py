@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from amph_language.nlu import Understander
-from amph_language.speech import (edge_speech, RATE, SpeechRecognizer, speech_frames,
-                                  word_speech)
+from amph_language.speech import (edge_speech, phone_counts, RATE, SpeechRecognizer,
+                                  speech_frames, word_speech)
 from amph_language.synth import synthesise
 
 #: Utterances the recogniser without these checks (and without utterance verification, which
@@ -64,6 +64,11 @@ def test_word_speech_is_per_phone_and_skips_the_keyword_and_interjections():
     assert word_speech(path[:1], frames, phones, skip=1) == (None, '')
 
 
+def test_phone_counts_are_per_dictionary_word_and_variant():
+    text = 'hand HH AE N D\nhand(2) HH AE N\nthe DH AH\nthe(2) DH IY\n\n'
+    assert phone_counts(text) == {'hand': 4, 'hand(2)': 3, 'the': 2, 'the(2)': 2}
+
+
 @pytest.fixture(scope='module')
 def nlu():
     return Understander()
@@ -97,6 +102,11 @@ def test_everyday_speech_the_checks_refuse_was_acted_on_without_them(nlu, recogn
 
 def test_commands_pass_every_check(nlu, recognisers):
     _, checked = recognisers
+    # the word-duration check's phone counts: every pronunciation the search decodes with
+    assert checked._phones == phone_counts(checked._dictionary)
+    assert checked._phones['the(2)'] == 2 and checked._phones['grasp'] == 5
+    checked.spotter(1e-20)   # building another decoder leaves them as they are
+    assert checked._phones == phone_counts(checked._dictionary)
     for spoken, expected in COMMANDS:
         result = checked.recognize(synthesise(*spoken))
         assert result.accepted, result
