@@ -29,6 +29,9 @@ from amph_perception.emg.dataset import default_data_dir, load_recordings
 from amph_perception.emg.ros_convert import stream_qos
 from amph_perception.emg.stream import GestureTracker, parse_command_map, StreamDecoder
 
+#: Period (s) of the check for a silent stream; a check twice as late finds the node stalled.
+CHECK_PERIOD_S = 0.05
+
 
 def train_default(data_dir, reps, config):
     """Fit a model on the recordings of `data_dir` restricted to repetitions `reps`."""
@@ -113,7 +116,7 @@ class GestureNode(Node):
         stream_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(EmgSamples, '/emg/raw', self._on_samples,
                                  stream_qos(), callback_group=stream_group)
-        self.create_timer(0.05, self._check, callback_group=stream_group)
+        self.create_timer(CHECK_PERIOD_S, self._check, callback_group=stream_group)
         self.create_service(Calibrate, '/emg/calibrate', self._on_calibrate,
                             callback_group=ReentrantCallbackGroup())
         if self.model.fitted:
@@ -121,7 +124,8 @@ class GestureNode(Node):
                      f'{self.tracker.commands}')
 
     def _decoder(self, model):
-        return StreamDecoder(model, vote=self.vote, gap_timeout_s=self.gap, report=self._report)
+        return StreamDecoder(model, vote=self.vote, gap_timeout_s=self.gap, report=self._report,
+                             stall_s=2 * CHECK_PERIOD_S)
 
     def _report(self, kind, text):
         self.get_logger().warning(f'/emg/raw {kind}: {text}', throttle_duration_sec=2.0)

@@ -79,6 +79,55 @@ def test_silent_stream_times_out_to_rest(model):
     assert tracker.update(timeout[0]) == (True, None)
 
 
+def test_a_stall_of_the_decoder_is_not_a_silent_stream(model):
+    """The check runs late after its own process stalled, before the queued chunks."""
+    src = SyntheticSource('rest:1,fist:2', seed=3, loop=False).samples
+    dec = StreamDecoder(model, gap_timeout_s=0.25, stall_s=0.1)
+    tracker = GestureTracker()
+
+    def feed_at(lo, hi, arrival_of):
+        out = []
+        for i in range(lo, hi, 2):
+            out += dec.push(i, i / 200.0, src[i:i + 2], arrival=arrival_of(i))
+        return out
+
+    def track(decisions):
+        return [tracker.update(d)[1] for d in decisions]
+
+    assert set(track(feed_at(0, 200, lambda i: i / 200.0))) == {None}     # rest: armed
+    for i in range(200, 300, 2):                          # the fist starts, checked on time
+        cmds = track(dec.push(i, i / 200.0, src[i:i + 2], arrival=i / 200.0))
+        assert dec.check(i / 200.0 + 0.001) == []
+        if 'close' in cmds:
+            break
+    assert 'close' in cmds
+    last = i / 200.0
+    # the process stalls 0.8 s; the timer fires first: no timeout, it listens again
+    resumed = last + 0.8
+    assert dec.check(resumed) == []
+    assert dec.counts['stall'] == 1 and dec.counts['timeout'] == 0
+    # then the 0.8 s of chunks queued meanwhile arrive at once: unbroken, the fist goes on
+    queued = feed_at(i + 2, i + 2 + 160, lambda _: resumed + 0.002)
+    assert queued and all(d.reason == 'window' for d in queued)
+    assert track(queued) == [None] * len(queued) and tracker.current == 'fist'
+    assert dec.check(resumed + 0.05) == []
+    # a stream that really went silent at the stall still times out, one gap after resuming
+    dec2 = StreamDecoder(model, gap_timeout_s=0.25, stall_s=0.1)
+    for k in range(0, 100, 2):
+        dec2.push(k, k / 200.0, src[k:k + 2], arrival=k / 200.0)
+    t = 98 / 200.0 + 0.8
+    assert dec2.check(t) == []
+    assert [dec2.check(t + k * 0.05) for k in range(1, 5)] == [[]] * 4
+    assert [d.reason for d in dec2.check(t + 0.25)] == ['timeout']
+    # a starved decoder (every check late) still times out: a second late check is judged
+    dec3 = StreamDecoder(model, gap_timeout_s=0.25, stall_s=0.1)
+    for k in range(0, 100, 2):
+        dec3.push(k, k / 200.0, src[k:k + 2], arrival=k / 200.0)
+    t = 98 / 200.0
+    assert dec3.check(t + 0.15) == [] and dec3.check(t + 0.3) == []
+    assert [d.reason for d in dec3.check(t + 0.45)] == ['timeout']
+
+
 def test_bad_chunks_are_reported_and_skipped(model):
     problems = []
     dec = StreamDecoder(model, report=lambda kind, text: problems.append(kind))

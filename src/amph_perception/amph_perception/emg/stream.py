@@ -8,7 +8,11 @@ samples and reports one decision per window. It defends the hand against bad str
 - repeated samples (sequence going backwards) are dropped, missing ones reported;
 - a gap longer than `gap_timeout_s` (in the sequence or in arrival time, see `check`)
   empties the window and decides `rest`; after a gap a whole fresh window is needed
-  before anything else, so a gap never produces a close.
+  before anything else, so a gap never produces a close;
+- a stall of the decoder's own process is not a silent stream: a `check` that comes more
+  than `stall_s` after the decoder last ran (an arrival or a check) cannot tell, because
+  samples sent meanwhile may still wait in its queue (an executor runs the timer before
+  the subscription), so it starts listening again instead of timing out.
 
 GestureTracker turns decisions into on-change gesture events and hand commands on the
 transition into a mapped gesture (default fist -> close, spread -> open).
@@ -60,11 +64,16 @@ class StreamDecoder:
     """Sliding-window classification of a chunked stream; see the module docstring."""
 
     def __init__(self, model, vote=1, gap_timeout_s=0.25, saturation=(-128.0, 127.0),
-                 report=None):
-        """Wrap a fitted GestureModel; `report(kind, text)` receives problems."""
+                 report=None, stall_s=None):
+        """Wrap a fitted GestureModel; `report(kind, text)` receives problems.
+
+        `stall_s` (default `gap_timeout_s`): a `check` this long after the decoder last ran
+        finds it stalled; a caller checking on a timer passes about twice its period.
+        """
         self.model = model
         self.vote = max(1, int(vote))
         self.gap_timeout_s = float(gap_timeout_s)
+        self.stall_s = self.gap_timeout_s if stall_s is None else float(stall_s)
         self.saturation = saturation
         self.report = report or (lambda kind, text: None)
         self.counts = Counter()
@@ -89,6 +98,9 @@ class StreamDecoder:
         self._last_stamp = None
         self._last_arrival = None
         self._timed_out = False
+        self._last_check = None
+        self._listen_from = None
+        self._stalled = False
 
     def _problem(self, kind, text):
         self.counts[kind] += 1
@@ -192,11 +204,29 @@ class StreamDecoder:
         return Decision(gesture, conf, stamp)
 
     def check(self, now, last_arrival=None):
-        """Call periodically: a stream silent for gap_timeout_s (arrival clock) -> rest."""
+        """Call periodically: a stream silent for gap_timeout_s (arrival clock) -> rest.
+
+        The silence counts from the last arrival, or from the end of a stall of the decoder
+        itself: a check more than `stall_s` after the decoder last ran (an arrival or a
+        check) starts listening again and decides nothing, since what was sent meanwhile may
+        be waiting in the queue. A second stalled check in a row is judged, so a starved
+        decoder still times out.
+        """
         arrival = self._last_arrival if last_arrival is None else last_arrival
+        previous, self._last_check = self._last_check, now
         if arrival is None or self._timed_out:
             return []
-        if now - arrival >= self.gap_timeout_s:
+        ran = arrival if previous is None else max(arrival, previous)
+        stalled = now - ran > self.stall_s
+        if stalled and not self._stalled:
+            self._stalled = True
+            self._listen_from = now
+            self._problem('stall', f'the decoder did not run for {now - ran:.2f} s: '
+                          'listening again before any timeout')
+            return []
+        self._stalled = stalled
+        since = arrival if self._listen_from is None else max(arrival, self._listen_from)
+        if now - since >= self.gap_timeout_s:
             self._problem('timeout', f'no EMG for {now - arrival:.2f} s: rest')
             stamp = self._last_stamp if self._last_stamp is not None else now
             self._next_seq = None
