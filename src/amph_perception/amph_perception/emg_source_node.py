@@ -6,8 +6,12 @@
 Publishes amph_msgs/EmgSamples in chunks of `chunk_size` samples (default 2, what a Myo
 armband sends per BLE notification: one message every 10 ms at 200 Hz), paced in real time
 at the source's rate by a thread of its own: a chunk leaves as soon as its last sample's time
-has come, never before. The header stamp is the first sample's time and `sequence` the first
-sample's index since the start. A Myo's packets are published as they arrive.
+has come, never before. When the thread wakes late (its process stalled), the chunks due by
+then leave together in one message (at most a second of samples each), so a stall never
+becomes a burst of messages that overflows a subscriber's queue (100 messages, one second of
+2-sample chunks) and loses samples. The header stamp is the first sample's time and
+`sequence` the first sample's index since the start. A Myo's packets are published as they
+arrive.
 """
 
 import threading
@@ -107,14 +111,12 @@ class EmgSourceNode(Node):
                 if wait > 0:
                     self._stop.wait(wait)
                     continue
-                for _ in range(pacer.ready(self.sent, time.monotonic())):
-                    rows = self.source.read(self.chunk)
-                    if len(rows) == 0:
-                        if self.source.finished:
-                            self.get_logger().info('script finished')
-                            return
-                        break
+                rows = self.source.read(pacer.due(self.sent, time.monotonic(), self.rate))
+                if len(rows):
                     self._publish(rows)
+                elif self.source.finished:
+                    self.get_logger().info('script finished')
+                    return
         except Exception as exc:  # noqa: BLE001 - shutdown while publishing ends the thread
             if not self._stop.is_set() and self.context.ok():
                 self.get_logger().error(f'emg source stopped: {type(exc).__name__}: {exc}')

@@ -190,6 +190,11 @@ def test_chunk_pacer_never_sends_a_sample_before_its_time():
     for now in np.linspace(10.0, 11.0, 333):
         n = pacer.ready(0, now)
         assert pacer.sample_time(2 * n - 1) <= now + 1e-9
+    # one message: a chunk on time, every chunk due after a late wake-up, whole chunks, capped
+    assert pacer.due(0, 10.0049) == 0 and pacer.due(0, 10.005) == 2
+    assert pacer.due(0, 10.8) == 160 and pacer.due(40, 10.8) == 120
+    assert pacer.due(0, 11.5, at_most=200) == 200 and pacer.due(0, 11.5, at_most=101) == 100
+    assert pacer.due(0, 10.5, at_most=1) == 2
     with pytest.raises(ValueError):
         ChunkPacer(200.0, 0)
     with pytest.raises(ValueError):

@@ -103,6 +103,33 @@ def test_replayed_fist_closes_and_spread_opens(harness):
     assert wait_for(lambda: harness.gestures[-1].name == 'rest', 3.0)
 
 
+def test_a_late_source_sends_what_is_due_in_one_message(harness, monkeypatch):
+    """The pacing thread stalls 0.4 s: the samples due by then leave in one message."""
+    from amph_perception.emg.ros_convert import stream_qos
+    got = []
+    harness.listener.create_subscription(EmgSamples, '/emg/raw', got.append, stream_qos())
+    publish = EmgSourceNode._publish
+
+    def stalling_publish(self, rows):
+        publish(self, rows)
+        if self.sent == 100:
+            time.sleep(0.4)                   # the thread's process stalled
+    monkeypatch.setattr(EmgSourceNode, '_publish', stalling_publish)
+    node = source_node(harness, source='synthetic', loop=False, script='rest:1.5')
+    assert wait_for(lambda: got and got[-1].sequence + len(got[-1].data) // 8 == 300, 10.0)
+    sizes = [len(m.data) // 8 for m in got]
+    # none lost or repeated from the first message heard on, stamped at their first sample
+    assert all(a.sequence + n == b.sequence for a, n, b in zip(got, sizes, got[1:]))
+    ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
+    assert all(abs(t - ns[0] - (m.sequence - got[0].sequence) * 5_000_000) <= 1
+               for t, m in zip(ns, got))
+    # after the stall the 80 samples due by then leave in one message (at most a second)
+    after = sizes[[m.sequence for m in got].index(100)]
+    assert 80 <= after <= 200 and after % 2 == 0
+    assert sizes.count(2) >= len(sizes) - 10                # 2-sample chunks on time
+    assert node.source.finished
+
+
 def test_bad_messages_are_skipped_and_silence_never_closes(harness):
     node = gesture_node(harness, command_map='spread:close')
     assert wait_for(lambda: harness.raw.get_subscription_count() >= 1, 5.0)

@@ -24,7 +24,8 @@ class ChunkPacer:
     Sample k of a stream started at `t0` (monotonic seconds) is taken at t0 + k / rate. A
     chunk holding samples [sent, sent + chunk) is ready at its last sample's time, never
     earlier: that is what an armband notifying `chunk` samples per packet can do at best
-    (the Myo: 2 samples per BLE packet, so packets every 10 ms at 200 Hz).
+    (the Myo: 2 samples per BLE packet, so packets every 10 ms at 200 Hz). After a late
+    wake-up the chunks due by then leave together (`due`).
     """
 
     def __init__(self, rate_hz, chunk=MYO_SAMPLES_PER_PACKET, t0=0.0):
@@ -48,6 +49,18 @@ class ChunkPacer:
         """Return how many whole chunks starting at `sent` may leave at `now`."""
         taken = int(np.floor((now - self.t0) * self.rate + 1e-9)) + 1    # samples 0..k taken
         return max(0, (taken - sent) // self.chunk)
+
+    def due(self, sent, now, at_most=None):
+        """Return how many samples from `sent` leave together in one message at `now`.
+
+        Every whole chunk that is ready: one chunk on time, all those due after a late
+        wake-up (a stalled process), so a stall sends one message instead of a burst of
+        them; at most `at_most` samples (rounded down to whole chunks, at least one chunk).
+        """
+        n = self.ready(sent, now)
+        if at_most is not None:
+            n = min(n, max(1, int(at_most) // self.chunk))
+        return n * self.chunk
 
 
 def parse_script(text):
