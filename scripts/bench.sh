@@ -23,6 +23,7 @@ render_set() {
 render_set out/render2/train --per-object 120 --seed 1
 render_set out/render2/test --per-object 40 --seed 2
 run python bench/bench_vision.py --data out/render2/train --test out/render2/test
+run python bench/bench_adapt_service.py --data out/render2/train
 run python bench/bench_system.py
 run python bench/bench_live.py --seeds 0-9 --settings wall:1.0,sim:1.0,sim:0.6
 exit $status
