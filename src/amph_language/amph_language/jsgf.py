@@ -68,6 +68,49 @@ def make_jsgf(grammar=None, keyword='', name='amph', required=True, garbage=(), 
     return '\n'.join(lines) + '\n'
 
 
+def _alternatives(body):
+    """Split a JSGF rule body '(a) | (b (c | d))' into its top-level alternatives."""
+    out, depth, start = [], 0, 0
+    for i, ch in enumerate(body):
+        depth += ch == '('
+        depth -= ch == ')'
+        if ch == '|' and depth == 0:
+            out.append(body[start:i].strip())
+            start = i + 1
+    out.append(body[start:].strip())
+    return out
+
+
+def grasp_corrections(jsgf, rule='S -> INTJ NP', heads=('grasp', 'grip')):
+    """Return `jsgf` (make_jsgf's text) where `rule`'s noun phrase must name a grasp.
+
+    A correction without a verb ("no, a pinch grasp") corrects a grasp; "no fingers" or
+    "please the hand" parse but mean nothing, and the grammar search hears them where "close
+    fingers" or "close the hand" was said in noise. The noun phrases of `rule` are narrowed
+    to the alternatives of NP whose head is one of `heads` (a new rule <NP_grasp>).
+    ValueError when the grammar has no such rule or no such noun phrase.
+    """
+    lhs, rhs = (part.split() for part in rule.split('->'))
+    if len(lhs) != 1 or 'NP' not in rhs:
+        raise ValueError(f'cannot narrow the noun phrase of {rule!r}')
+    lines = jsgf.splitlines()
+    np_at = [i for i, line in enumerate(lines) if line.startswith('<NP> = ')]
+    alt = '(' + ' '.join(f'<{_rule_name(s)}>' for s in rhs) + ')'
+    rule_at = [i for i, line in enumerate(lines)
+               if line.startswith(f'<{_rule_name(lhs[0])}> = ') and alt in line]
+    if not np_at or not rule_at:
+        raise ValueError(f'no alternative {rule!r} (or no <NP>) in the grammar')
+    body = lines[np_at[0]][len('<NP> = '):].rstrip(';')
+    heads_text = '(' + ' | '.join(heads) + ')'
+    kept = [a for a in _alternatives(body) if a.endswith(heads_text + ')')]
+    if not kept:
+        raise ValueError(f'no noun phrase of the grammar ends in {heads_text}')
+    narrowed = alt.replace('<NP>', '<NP_grasp>')
+    lines[rule_at[0]] = lines[rule_at[0]].replace(alt, narrowed, 1)
+    lines.insert(np_at[0] + 1, '<NP_grasp> = ' + ' | '.join(kept) + ';')
+    return '\n'.join(lines) + '\n'
+
+
 def read_dictionary(path):
     """Return {word: [phone strings]} of a CMU-style dictionary (variants 'word(2)' merged)."""
     prons = {}

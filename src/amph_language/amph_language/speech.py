@@ -53,7 +53,8 @@ import time
 import numpy as np
 
 from amph_language.grammar import load_grammar
-from amph_language.jsgf import make_dictionary, make_jsgf, read_dictionary
+from amph_language.jsgf import (grasp_corrections as narrow_corrections, make_dictionary,
+                                make_jsgf, read_dictionary)
 
 RATE = 16000
 
@@ -484,7 +485,8 @@ class SpeechRecognizer:
                  rival_retry=True, rival_align=False,
                  mllr=None, mllr_check=True, kws_threshold=KWS_THRESHOLD,
                  kws_margin_s=KWS_MARGIN_S, verify_threshold=VERIFY_THRESHOLD,
-                 verify_ds=VERIFY_DS, corrections=None, lm_rival=None, tail_verify=TAIL_VERIFY,
+                 verify_ds=VERIFY_DS, corrections=None, grasp_corrections=False,
+                 lm_rival=None, tail_verify=TAIL_VERIFY,
                  lm_options=None, max_lead_speech_s=MAX_LEAD_SPEECH_S,
                  max_trail_speech_s=MAX_TRAIL_SPEECH_S,
                  max_keyword_speech_s=MAX_KEYWORD_SPEECH_S,
@@ -561,6 +563,12 @@ class SpeechRecognizer:
         corrections: what the voice grammar allows before a verb phrase or a bare noun
         phrase, e.g. VOICE_CORRECTIONS ({'S -> INTJ NP': ('no', 'not that one'), ...}, see
         restrict_first); None = every interjection the parser's grammar allows.
+        grasp_corrections: a correction without a verb must name a grasp ("no, a pinch
+        grasp"; jsgf.grasp_corrections), so "no fingers" or "please the hand", which parse
+        but mean nothing, are not heard. Off (measured on the tuning voices: 4 more right
+        commands of 370, but "stop the hand" in white noise, which the search had put on the
+        meaningless "hand no the hand", became "hand open down", a wrong action; with "down"
+        only after "power" too, "hand open the hand"): a meaningless path is a safe miss.
         lm_rival: an open-vocabulary rival for a command about to be acted on (after
         verify_threshold): the audio after the keyword is decoded with pocketsphinx's general
         English LM (lm_options, default LM_OPTIONS) and the command's words are force-aligned
@@ -619,6 +627,9 @@ class SpeechRecognizer:
                               garbage=self.garbage, bare=bare, heads=heads)
         if corrections:
             self.jsgf = restrict_first(self.jsgf, corrections)
+        self.grasp_corrections = bool(grasp_corrections)
+        if self.grasp_corrections:
+            self.jsgf = narrow_corrections(self.jsgf)
         self.last_seg = []
         self.last_cmn = None
         self._last_text = ''

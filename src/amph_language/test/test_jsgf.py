@@ -139,3 +139,39 @@ def test_extra_pronunciations_are_variants(tmp_path):
     shipped = read_dictionary(data_path('pronunciations.txt'))
     assert shipped and set(shipped) <= set(load_grammar().words())
     assert all(set(pr.split()) <= phones for prons in shipped.values() for pr in prons)
+
+
+def test_grasp_corrections_name_a_grasp_and_every_sentence_still_parses():
+    import pytest
+
+    from amph_language.jsgf import grasp_corrections
+    from amph_language.speech import VOICE_HEADS
+    grammar = load_grammar()
+    parser = CykParser(grammar)
+    plain = make_jsgf(grammar, keyword='hand', heads=VOICE_HEADS)
+    jsgf = grasp_corrections(plain)
+    rules = _rules(jsgf)
+    assert rules['S'] == '(<INTJ> <VP>) | (<INTJ> <NP_grasp>)'
+    assert rules['NP'] == _rules(plain)['NP']  # verbs still take the hand or the fingers
+    rng = random.Random(13)
+    corrections = set()
+    for _ in range(600):
+        words = _expand(rules, rules['utterance'], rng)[1:]
+        parser.parse(words)
+        if words[0] in ('no', 'please') and words[1] not in grammar.words_of('VB'):
+            assert words[-1] in ('grasp', 'grip'), words  # never "no fingers"
+            corrections.add(' '.join(words))
+    assert len(corrections) > 20
+    for bad in ('no fingers', 'please the hand', 'no that hand'):
+        assert bad not in corrections
+    with pytest.raises(ValueError, match='no alternative'):
+        grasp_corrections(plain, rule='S -> VB NP')
+    with pytest.raises(ValueError, match='cannot narrow'):
+        grasp_corrections(plain, rule='S -> INTJ VP')
+
+
+def test_the_recogniser_narrows_corrections_only_when_asked():
+    from amph_language.speech import SpeechRecognizer
+    assert '<NP_grasp>' not in SpeechRecognizer().jsgf
+    narrowed = SpeechRecognizer(grasp_corrections=True)
+    assert '(<INTJ> <NP_grasp>)' in narrowed.jsgf and narrowed.grasp_corrections
