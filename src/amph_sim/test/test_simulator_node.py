@@ -181,16 +181,31 @@ def test_place_offers_the_object_as_a_grasp_trial_does(ros):
     # The hand opened at once (motors and fingers), and the box stands where a trial
     # with the same seed offers it, in the palm frame.
     assert all(abs(v) < 1e-6 for v in sim.world.model.setpoints.values())
-    live, angles = trial._palm_relative(sim.world), sim.world.read_joints()
+    # The live physics runs on after the offer (the node's timer): read a consistent state
+    # (no step in between) and how many steps it is past the offer, and take the offline
+    # world as far, so the comparison does not depend on when the test got to look.
+    for _ in range(50):
+        t = sim.world.sim_time
+        live, angles = trial._palm_relative(sim.world), sim.world.read_joints()
+        if sim.world.sim_time == t:
+            break
+    after = int(round((t - sim._start_sim) / sim.world.timestep))
+    assert after >= 0
     world = World()
     try:
         trial.offer(world, '009_gelatin_box', 7)
+        world.step(after)
         offline, open_angles = trial._palm_relative(world), world.read_joints()
     finally:
         world.close()
     assert math.dist(live, offline) < 0.003
     moved = {j: round(angles[j] - open_angles[j], 3) for j in angles}
-    assert max(abs(v) for v in moved.values()) < 0.05, moved
+    # Not exactly 0: after the thumb's rotation, Bullet keeps state that reset_hand does not
+    # reach (every joint and link, the base and the tendon model are reset and equal), and
+    # the fingers touching the box differ by up to 0.05 rad 0.1 s later (offline too: a World
+    # that rotated its thumb to 1.0 rad before the offer, middle_dip 0.048; one that only
+    # stepped open, 0). The half-closed index stood at 0.4-0.8 rad.
+    assert max(abs(v) for v in moved.values()) < 0.1, moved
     assert call(probe.place, PlaceObject.Request(object_name='')).success
 
 
