@@ -23,7 +23,7 @@ from torch import nn
 
 from amph_perception.vision.calibration import (expected_calibration_error, fit_temperature,
                                                 posteriors_from_logits)
-from amph_perception.vision.classifier import logits_of, posteriors_of
+from amph_perception.vision.classifier import embed_views, logits_of, posteriors_of
 from amph_perception.vision.models import build_model
 from amph_perception.vision.pretrain import init_for, start_features
 
@@ -612,11 +612,11 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
         both = np.concatenate([new_inputs[:n], old_inputs[pick]])
         labels = np.concatenate([new_labels[:n], old_labels[pick]])
         views = augmented_views(both, 1, recipe.seed + 1)
-        # The published views (classifier._views) through the fixed features: the image and,
-        # if the model averages them, its mirror; an embedding pass costs less than logits_of.
-        seen = [views] + ([np.ascontiguousarray(views[..., ::-1])]
-                          if getattr(out, 'flip_average', False) else [])
+        # The published views (the image and, if the model averages them, its mirror)
+        # through the fixed features, then the refitted layer.
+        seen = torch.as_tensor(embed_views(out, views))
         with torch.no_grad():
-            logits = [head(embed_inputs(out, v)).numpy().astype(np.float64) for v in seen]
+            logits = [head(seen[:, v]).numpy().astype(np.float64)
+                      for v in range(seen.shape[1])]
         out.temperature = fit_temperature(logits, labels)
     return out
