@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchlib import machine, write_json  # noqa: E402
 
 
-def six_object_model(data_dir, work, new_object):
+def six_object_model(data_dir, work):
     """Train the six-object model with the engine's full retrain; return its file."""
     from amph_perception.vision.dataset import DatasetStore
     from amph_perception.vision.retrain import RetrainEngine
@@ -142,7 +142,7 @@ def main():
     work = tempfile.mkdtemp(prefix='amph-adapt-service-')
     try:
         old_dir, new = split_examples(args.data, args.new_object, work)
-        model = args.model or six_object_model(old_dir, work, args.new_object)
+        model = args.model or six_object_model(old_dir, work)
         # The new object is taught a grasp it is not labelled with in the renders (pinch for
         # the banana), as the demo's wearer does: a correction, not a confirmation.
         results = {}
