@@ -64,10 +64,10 @@ class TrainerNode(Node):
         threads = param('threads', 1, 'torch threads used for training')
         depth = param('history_depth', 100, "examples queued (and, transient local, taken "
                       "from the collector's history on start; those stored already skipped)")
-        self.prepare = param('prepare', True, 'load and embed the stored examples in the '
-                             'background at start and after each retrain, so that fast '
-                             'adaptation does not wait for them (memory: about 120 kB per '
-                             'example)')
+        self.prepare = param('prepare', True, 'embed the stored examples in the background '
+                             'at start and after each retrain, so that fast adaptation does '
+                             'not wait for them (memory: about 3 kB per example; the inputs '
+                             'are not kept)')
         import torch
         torch.set_num_threads(max(1, int(threads)))
         if arch not in ARCHITECTURES:

@@ -305,3 +305,116 @@ def test_engine_embeds_each_stored_example_once_per_feature_layers(tmp_path, mon
     assert retrain.features_key(engine.current[0]) != base_key
     engine.adapt(2)
     assert embedded == [10, 2, 12]
+
+
+def _input_bytes_held(obj):
+    """Bytes of network inputs (arrays ending in 60 x 80) among `obj`'s attributes."""
+    todo, total, seen = list(vars(obj).values()), 0, set()
+    while todo:
+        item = todo.pop()
+        if id(item) in seen:
+            continue
+        seen.add(id(item))
+        if isinstance(item, np.ndarray):
+            total += item.nbytes if item.shape[-2:] == (60, 80) else 0
+        elif isinstance(item, dict):
+            todo.extend(item.keys())
+            todo.extend(item.values())
+        elif isinstance(item, (list, tuple, set)):
+            todo.extend(item)
+    return total
+
+
+def _counting_loads(monkeypatch):
+    from amph_perception.vision import dataset
+    loads = []
+    real = dataset.Example.image
+
+    def counted(example):
+        loads.append(example.id)
+        return real(example)
+    monkeypatch.setattr(dataset.Example, 'image', counted)
+    return loads
+
+
+def _same_weights(a, b):
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_engine_keeps_the_embeddings_of_stored_examples_not_their_inputs(tmp_path, monkeypatch):
+    import tracemalloc
+    store = DatasetStore(tmp_path / 'data')
+    synthetic.write_dataset(store, 5, 1, ('013_apple', '009_gelatin_box', '062_dice'))
+    engine = RetrainEngine(store, ModelVersions(tmp_path / 'models'), 'cnn', epochs=1)
+    first = engine.full()
+    assert engine.prepare() == 15 and _input_bytes_held(engine) == 0
+    # A full retrain reloads its inputs from the PNGs: the same model as from the first load.
+    again = engine.full()
+    assert _same_weights(model_from_bytes(first.data)[0], model_from_bytes(again.data)[0])
+    # What preparing keeps: the embeddings (2 views x 344 floats), far less than the inputs.
+    other = RetrainEngine(store, ModelVersions(tmp_path / 'other'), 'cnn')
+    other.load_current(again.data)
+    tracemalloc.start()
+    try:
+        assert other.prepare() == 15
+        retained = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert retained < 15 * 6 * 60 * 80 * 4 / 4, retained
+    # Fast adaptation loads what it reads: the new examples (once to embed them, once for the
+    # refit) and, to recalibrate, recalibrate_max of them and the old ones.
+    loads = _counting_loads(monkeypatch)
+    for img in synthetic.make_set(2, 9, ('011_banana',), SMALL)[0]:
+        store.add(img, 'tripod')
+    engine.adapt_recipe = dataclasses.replace(adapt_recipe_for('cnn'), recalibrate='off')
+    engine.adapt(2)
+    assert len(loads) == 4 and len(set(loads)) == 2 and _input_bytes_held(engine) == 0
+    loads.clear()
+    engine.adapt_recipe = dataclasses.replace(adapt_recipe_for('cnn'), recalibrate_max=6)
+    engine.adapt(2)
+    assert len(loads) == 6 and _input_bytes_held(engine) == 0
+    loads.clear()
+    assert engine.prepare() == 17 and loads == []
+
+
+@pytest.mark.parametrize('recipe', [adapt_recipe_for('cnn'),
+                                    dataclasses.replace(adapt_recipe_for('cnn'), max_replay=7,
+                                                        new_copies=2, recalibrate_max=9),
+                                    AdaptRecipe(steps=40)],
+                         ids=['the CNN\'s', 'replay subset, copies', 'anchored'])
+def test_engine_adapts_as_trainer_adapt_does_on_every_input(recipe, tmp_path):
+    from amph_perception.vision.classifier import embed_views, posteriors_from_embeddings
+    from amph_perception.vision.dataset import load_examples
+    store = DatasetStore(tmp_path / 'data')
+    synthetic.write_dataset(store, 5, 1, ('013_apple', '031_spoon', '062_dice'))
+    base = RetrainEngine(store, ModelVersions(tmp_path / 'base'), 'cnn', epochs=1).full().data
+    for img in synthetic.make_set(3, 9, ('011_banana',), SMALL)[0]:
+        store.add(img, 'pinch')
+    outcomes = []
+    for prepared in (True, False):
+        engine = RetrainEngine(store, ModelVersions(tmp_path / f'm{prepared}'), 'cnn',
+                               adapt_recipe=dataclasses.replace(recipe))
+        engine.load_current(base)
+        if prepared:
+            assert engine.prepare() == 18
+        outcomes.append(engine.adapt(3))
+    # The old engine: every input in memory, embedded in one pass, given to trainer.adapt.
+    model = model_from_bytes(base)[0]
+    images, labels, _, _ = load_examples(store.examples())
+    x, y = preprocess_batch(images, preprocessing_of(model)), np.array(labels)
+    feats = embed_views(model, x)
+    ref = adapt(model, x[-3:], y[-3:], x[:-3], y[:-3], dataclasses.replace(recipe),
+                features=(feats[-3:, 0], feats[:-3, 0]))
+    post = posteriors_from_embeddings(ref, feats)
+    for out in outcomes:
+        adapted = model_from_bytes(out.data)[0]
+        assert torch.allclose(_head(adapted), _head(ref), atol=1e-6)
+        assert adapted.temperature == pytest.approx(ref.temperature, rel=1e-6)
+        assert out.metrics['temperature'] == pytest.approx(ref.temperature, rel=1e-6)
+        assert out.metrics['accuracy'] == trainer.metrics_of(post, y)['accuracy']
+        assert out.metrics['ece'] == pytest.approx(trainer.metrics_of(post, y)['ece'],
+                                                   abs=1e-6)
+        assert out.metrics['new_accuracy'] == trainer.metrics_of(post[-3:], y[-3:])['accuracy']
+    assert torch.equal(_head(model_from_bytes(outcomes[0].data)[0]),
+                       _head(model_from_bytes(outcomes[1].data)[0]))

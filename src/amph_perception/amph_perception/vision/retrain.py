@@ -4,6 +4,7 @@ The engine owns the current model; a failed training leaves it untouched and rai
 RetrainError with a one-line reason.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import hashlib
 import threading
@@ -11,16 +12,23 @@ import time
 
 from amph_common import GRASPS
 import numpy as np
+import torch
 
+from amph_perception.vision import classifier
+from amph_perception.vision.calibration import fit_temperature
 from amph_perception.vision.classifier import embed_views, posteriors_from_embeddings
-from amph_perception.vision.dataset import load_examples
 from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_to_bytes,
                                              preprocessing_of)
-from amph_perception.vision.preprocess import (channels_of, check_preprocessing, preprocess,
-                                               PREPROCESSING)
+from amph_perception.vision.preprocess import (channels_of, check_preprocessing, HEIGHT,
+                                               preprocess, PREPROCESSING, WIDTH)
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.trainer import (adapt, adapt_recipe_for, metrics_of, recipe_for,
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, augmented_views,
+                                            balanced_replay, metrics_of, recipe_for,
                                             train_default, train_paper)
+
+#: Stored examples loaded and embedded at a time (embed_views' batch): the inputs of one
+#: such batch are in memory, never the whole store's.
+EMBED_CHUNK = 256
 
 
 class RetrainError(Exception):
@@ -38,6 +46,25 @@ class Outcome:
     num_examples: int
     metrics: dict
     duration_s: float
+
+
+def load_inputs(examples, method):
+    """Load and preprocess `examples` by `method`: (the readable ones, their inputs, skipped).
+
+    The inputs are (N, C, 60, 80) float32 (115 kB each for 6 channels), filled one image at
+    a time, so no decoded image is kept beside them; `skipped` counts the unreadable ones.
+    """
+    x = np.empty((len(examples), channels_of(method), HEIGHT, WIDTH), np.float32)
+    kept, skipped = [], 0
+    for ex in examples:
+        try:
+            image = ex.image()
+        except ValueError:
+            skipped += 1
+            continue
+        x[len(kept)] = preprocess(image, method)
+        kept.append(ex)
+    return kept, x[:len(kept)], skipped
 
 
 def features_key(model):
@@ -83,11 +110,12 @@ class RetrainEngine:
         self.seed = int(seed)
         self.preprocessing = check_preprocessing(preprocessing or PREPROCESSING)
         self.current = None  # (model, ModelInfo)
-        self._cache = {}
-        self._features = {}  # example PNG -> embed_views row, for the model of _features_of
+        # Example PNG -> its embed_views row (about 2.7 kB for the CNN) for the feature layers
+        # of _features_of. The inputs (115 kB each) are not kept: what needs them loads them.
+        self._features = {}
         self._features_of = None
         self._busy = threading.Lock()  # held by a training
-        self._data = threading.Lock()  # held while the caches above are filled
+        self._data = threading.Lock()  # held while the store is read or _features filled
 
     def load_current(self, data):
         """Make serialised model bytes the current model (ValueError if invalid)."""
@@ -95,55 +123,59 @@ class RetrainEngine:
         return self.current[1]
 
     def _inputs(self, examples, method):
-        """Network inputs of `examples`, preprocessed by `method` (the model's own)."""
-        todo = [e for e in examples if (e.png, method) not in self._cache]
-        images, _labels, _objs, skipped = load_examples(todo)
-        bad = {s[0] for s in skipped}
-        ok = [e for e in todo if e.id not in bad]
-        for ex, img in zip(ok, images):
-            self._cache[ex.png, method] = preprocess(img, method)
-        kept = [e for e in examples if (e.png, method) in self._cache]
-        if kept:
-            x = np.stack([self._cache[e.png, method] for e in kept])
-        else:
-            x = np.zeros((0, channels_of(method), 60, 80), np.float32)
+        """Return the inputs of `examples` by `method`: (readable examples, x, y, skipped)."""
+        kept, x, skipped = load_inputs(examples, method)
         y = np.array([GRASPS.index(e.grasp) for e in kept], np.int64)
-        return kept, x, y, len(skipped)
+        return kept, x, y, skipped
 
-    def _embeddings(self, model, examples, x):
-        """embed_views of the examples' inputs `x` under `model`, computed once per image.
+    def _embedded(self, model, examples):
+        """Return (the readable `examples`, their embed_views (N, views, D), unreadable count).
 
-        Only the features of the latest model's layers are kept (a full retrain changes
-        them): about 2.7 kB per example for the CNN.
+        Each example is loaded, preprocessed and embedded once per feature layers (a full
+        retrain changes them, features_key tells), EMBED_CHUNK at a time; only its
+        embedding is kept.
         """
         key = features_key(model)
         if key != self._features_of:
             self._features, self._features_of = {}, key
-        todo = [i for i, e in enumerate(examples) if e.png not in self._features]
-        if todo:
-            for i, row in zip(todo, embed_views(model, x[todo])):
-                self._features[examples[i].png] = row
-        if not examples:
-            return embed_views(model, x[:0])
-        return np.stack([self._features[e.png] for e in examples])
+        # An older model keeps the preprocessing it was trained with (its file says which).
+        method = preprocessing_of(model)
+        todo = [e for e in examples if e.png not in self._features]
+        batch = np.empty((min(len(todo), EMBED_CHUNK), channels_of(method), HEIGHT, WIDTH),
+                         np.float32)
+        pending, skipped = [], 0
+        for i, ex in enumerate(todo):
+            try:
+                image = ex.image()
+            except ValueError:
+                skipped += 1
+            else:
+                batch[len(pending)] = preprocess(image, method)
+                pending.append(ex)
+            if pending and (len(pending) == EMBED_CHUNK or i == len(todo) - 1):
+                for done, row in zip(pending, embed_views(model, batch[:len(pending)])):
+                    self._features[done.png] = row
+                pending = []
+        kept = [e for e in examples if e.png in self._features]
+        if not kept:
+            return kept, embed_views(model, batch[:0]), skipped
+        return kept, np.stack([self._features[e.png] for e in kept]), skipped
 
     def prepare(self):
-        """Load, preprocess and embed every stored example for the current model; return how many.
+        """Embed every stored example for the current model (once); return how many are ready.
 
         Run it in the background after a model is loaded or trained, so that the next fast
         adaptation does not spend its first seconds on this (a request meanwhile waits for
-        it, then uses what it made). It also imports what torch's first optimiser of a
-        process imports (torch._dynamo, 2.3 s here).
+        it, then uses what it made). It keeps the embeddings, not the inputs (about 2.7 kB
+        per example for the CNN, not 115 kB). It also imports what torch's first optimiser
+        of a process imports (torch._dynamo, 2.3 s here).
         """
-        import torch
         torch.optim.Adam([torch.zeros(1, requires_grad=True)])
         with self._data:
             if self.current is None:
                 return 0
-            model = self.current[0]
-            examples, x, _y, _skipped = self._inputs(self.store.examples(),
-                                                     preprocessing_of(model))
-            self._embeddings(model, examples, x)
+            examples, _feats, _skipped = self._embedded(self.current[0],
+                                                        self.store.examples())
         return len(examples)
 
     def full(self, progress=None):
@@ -192,25 +224,22 @@ class RetrainEngine:
             raise RetrainError('no current model to adapt: run a FULL retrain first')
         newest = int(newest) or self.adapt_newest
         model, info = self.current
-        # An older model keeps the preprocessing it was trained with (its file says which).
+        # The feature layers stay fixed, so one embedding of each stored example (kept
+        # from earlier adaptations of the same features) serves the figures before, the
+        # refit and the figures after: three forward passes over every example were two
+        # thirds of the call.
         with self._data:
-            examples, x, y, skipped = self._inputs(self.store.examples(),
-                                                   preprocessing_of(model))
-            if len(y) == 0:
-                raise RetrainError('no stored examples to adapt from')
-            # The feature layers stay fixed, so one embedding of each stored example (kept
-            # from earlier adaptations of the same features) serves the figures before, the
-            # refit and the figures after: three forward passes over every example were two
-            # thirds of the call.
-            feats = self._embeddings(model, examples, x)
+            examples, feats, skipped = self._embedded(model, self.store.examples())
+        if not examples:
+            raise RetrainError('no stored examples to adapt from')
+        y = np.array([GRASPS.index(e.grasp) for e in examples], np.int64)
         n_new = min(newest, len(y))
-        x_new, y_new, x_old, y_old = x[-n_new:], y[-n_new:], x[:-n_new], y[:-n_new]
         n_old = len(y) - n_new
+        y_new, y_old = y[n_old:], y[:n_old]
         before = (metrics_of(posteriors_from_embeddings(model, feats[:n_old]), y_old)
                   if len(y_old) else None)
         recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
-        adapted = adapt(model, x_new, y_new, x_old, y_old, recipe,
-                        features=(feats[n_old:, 0], feats[:n_old, 0]))
+        adapted = self._refit(model, examples, y, feats, n_new, recipe)
         post = posteriors_from_embeddings(adapted, feats)
         after = metrics_of(post[:n_old], y_old) if len(y_old) else None
         on_new = metrics_of(post[n_old:], y_new)
@@ -228,6 +257,57 @@ class RetrainEngine:
                        temperature=float(getattr(adapted, 'temperature', 1.0)),
                        temperature_source=temperature_source)
         return self._finish('adapt', adapted, metrics, len(y), start, info.architecture)
+
+    def _refit(self, model, examples, y, feats, n_new, recipe):
+        """Return trainer.adapt's model for the newest `n_new` of `examples`, from `feats`.
+
+        The same model as trainer.adapt(model, new inputs, new labels, old inputs, old
+        labels, recipe, features=...) gives, loading only the inputs it reads: the new
+        examples' and those of its recalibration. The replay of old examples
+        (recipe.max_replay) and the recalibration are done here, with the same draws of
+        adapt()'s generator; adapt() is given the replayed examples' embeddings and refits
+        the output layer.
+        """
+        recipe.check()
+        method = preprocessing_of(model)
+        n_old = len(y) - n_new
+        y_new, y_old = y[n_old:], y[:n_old]
+        rng = np.random.default_rng(recipe.seed)
+        replay = (balanced_replay(y_old, recipe.max_replay, rng) if n_old > recipe.max_replay
+                  else np.arange(n_old))
+        x_new = self._reload(examples[n_old:], method)
+        # adapt() reads old inputs only to recalibrate, which it is not asked to do here:
+        # it gets one zero input standing for every replayed one (no memory per example).
+        old_inputs = np.broadcast_to(np.zeros(x_new.shape[1:], np.float32),
+                                     (len(replay),) + x_new.shape[1:])
+        adapted = adapt(model, x_new, y_new, old_inputs, y_old[replay],
+                        dataclasses.replace(recipe, recalibrate='off'),
+                        features=(feats[n_old:, 0], feats[:n_old, 0][replay]))
+        if recipe.recalibrate == 'augmented':
+            # trainer.adapt's recalibration: one augmented view of each new example and of
+            # up to recalibrate_max - n_new replayed old ones spread over the grasps.
+            y_replay = y_old[replay]
+            pick = balanced_replay(y_replay, max(0, recipe.recalibrate_max - n_new), rng)
+            x_old = self._reload([examples[int(i)] for i in replay[pick]], method)
+            views = augmented_views(np.concatenate([x_new, x_old]), 1, recipe.seed + 1)
+            # (classifier.embed_views: these views are not stored examples, _features is
+            # for those.)
+            seen = torch.as_tensor(classifier.embed_views(adapted, views))
+            with torch.no_grad():
+                logits = [adapted.head(seen[:, v]).numpy().astype(np.float64)
+                          for v in range(seen.shape[1])]
+            adapted.temperature = fit_temperature(logits,
+                                                  np.concatenate([y_new, y_replay[pick]]))
+        return adapted
+
+    @staticmethod
+    def _reload(examples, method):
+        """Return the inputs of examples readable when embedded (ValueError if one is not)."""
+        kept, x, skipped = load_inputs(examples, method)
+        if skipped:
+            missing = sorted({e.id for e in examples} - {e.id for e in kept})
+            raise ValueError(f'stored example {missing[0]} became unreadable')
+        return x
 
     def _finish(self, kind, model, metrics, n, start, architecture=None):
         arch = architecture or self.architecture
