@@ -9,7 +9,9 @@ six-object examples, and new examples of --new-object arrive --per-call at a tim
 batch followed by one ADAPT call (as the demo's corrections do). The settings are the node's
 `prepare` parameter on (the default: stored examples loaded and embedded in the background
 after start and after each retrain) and off (the first call loads them), run one after the
-other in one process, on an isolated ROS domain.
+other in one process, on an isolated ROS domain. Each call records the version it published,
+how far the output layer moved from the six-object model's (largest weight change) and the
+process's resident memory after it (the node runs in this process).
 
     python bench/bench_adapt_service.py --data out/render2/train [--model M.safetensors]
 
@@ -60,6 +62,24 @@ def split_examples(data_dir, new_object, work):
     return old_dir, new
 
 
+def resident_mb():
+    """Return this process's resident memory (VmRSS) in MB, or None where /proc has none."""
+    try:
+        with open('/proc/self/status', encoding='ascii') as stream:
+            for line in stream:
+                if line.startswith('VmRSS:'):
+                    return round(int(line.split()[1]) / 1024, 1)
+    except OSError:
+        pass
+    return None
+
+
+def head_of(model):
+    """Return the output layer's weights of a model as one flat tensor."""
+    import torch
+    return torch.cat([p.detach().flatten() for p in model.head.parameters()])
+
+
 def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
     """Start a trainer node with `prepare`; return the figures of each ADAPT call."""
     import rclpy
@@ -69,11 +89,13 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
     from amph_msgs.srv import Retrain
     from amph_perception.trainer_node import TrainerNode
     from amph_perception.vision.dataset import DatasetStore
+    from amph_perception.vision.model_io import load_model_file
 
     root = tempfile.mkdtemp(dir=work)
     data = os.path.join(root, 'dataset')
     shutil.copytree(old_dir, data)
     writer = DatasetStore(data)
+    start_head = head_of(load_model_file(model)[0])
     rclpy.init()
     node = client_node = executor = None
     rows = []
@@ -105,8 +127,10 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
             res = future.result()
             if not res.success:
                 raise SystemExit(f'bench_adapt_service: ADAPT failed: {res.message}')
+            moved = float((head_of(node.engine.current[0]) - start_head).abs().max())
             rows.append(dict(call=k + 1, examples=len(writer), wall_s=round(wall, 3),
-                             engine_s=round(res.duration_s, 3),
+                             engine_s=round(res.duration_s, 3), version=res.version,
+                             head_moved=moved, rss_mb=resident_mb(),
                              load=round(os.getloadavg()[0], 2)))
             print(f'  prepare {str(prepare):5s} call {k + 1}: {wall:5.2f} s wall '
                   f'(engine {res.duration_s:.2f} s, {len(writer)} examples, load '
@@ -119,6 +143,30 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
                 n.destroy_node()
         rclpy.shutdown()
     return rows
+
+
+def run(data, model=None, new_object='011_banana', per_call=8, calls=3, settle_s=15.0,
+        out='out/bench/adapt_service.json'):
+    """Time both settings on the examples of `data`; write and return the figures."""
+    work = tempfile.mkdtemp(prefix='amph-adapt-service-')
+    try:
+        old_dir, new = split_examples(data, new_object, work)
+        model = model or six_object_model(old_dir, work)
+        # The new object is taught a grasp it is not labelled with in the renders (pinch for
+        # the banana), as the demo's wearer does: a correction, not a confirmation.
+        results = {}
+        for prepare in (True, False):
+            results['prepare' if prepare else 'no_prepare'] = run_setting(
+                prepare, model, old_dir, new, per_call, calls, work, settle_s)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print('ADAPT service call, wall seconds (goal <= 2 s):')
+    for name, rows in results.items():
+        print(f'  {name:11s} ' + '  '.join(f'{r["wall_s"]:.2f}' for r in rows))
+    figures = {'machine': machine(), 'data': data, 'new_object': new_object,
+               'per_call': per_call, 'settle_s': settle_s, 'settings': results}
+    write_json(figures, out)
+    return figures
 
 
 def main():
@@ -139,24 +187,8 @@ def main():
     torch.set_num_threads(1)
     from amph_common.testing import isolate_ros_domain
     isolate_ros_domain()
-    work = tempfile.mkdtemp(prefix='amph-adapt-service-')
-    try:
-        old_dir, new = split_examples(args.data, args.new_object, work)
-        model = args.model or six_object_model(old_dir, work)
-        # The new object is taught a grasp it is not labelled with in the renders (pinch for
-        # the banana), as the demo's wearer does: a correction, not a confirmation.
-        results = {}
-        for prepare in (True, False):
-            results['prepare' if prepare else 'no_prepare'] = run_setting(
-                prepare, model, old_dir, new, args.per_call, args.calls, work, args.settle)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
-    print('ADAPT service call, wall seconds (goal <= 2 s):')
-    for name, rows in results.items():
-        print(f'  {name:11s} ' + '  '.join(f'{r["wall_s"]:.2f}' for r in rows))
-    write_json({'machine': machine(), 'data': args.data, 'new_object': args.new_object,
-                'per_call': args.per_call, 'settle_s': args.settle, 'settings': results},
-               args.out)
+    run(args.data, args.model, args.new_object, args.per_call, args.calls, args.settle,
+        args.out)
 
 
 if __name__ == '__main__':
