@@ -25,7 +25,7 @@ from amph_perception.vision.model_io import load_model_file, model_to_bytes
 from amph_perception.vision.models import ARCHITECTURES
 from amph_perception.vision.preprocess import PREPROCESSING, PREPROCESSINGS
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.retrain import RetrainEngine, RetrainError
+from amph_perception.vision.retrain import KEEP_INPUTS, RetrainEngine, RetrainError
 from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
 from amph_perception.vision.versions import ModelVersions
 
@@ -66,8 +66,9 @@ class TrainerNode(Node):
                       "from the collector's history on start; those stored already skipped)")
         self.prepare = param('prepare', True, 'embed the stored examples in the background '
                              'at start and after each retrain, so that fast adaptation does '
-                             'not wait for them (memory: about 3 kB per example; the inputs '
-                             'are not kept)')
+                             'not wait for them (memory: about 3 kB per example, and the '
+                             f'inputs of at most {KEEP_INPUTS} that the last adaptation '
+                             'read, 115 kB each)')
         import torch
         torch.set_num_threads(max(1, int(threads)))
         if arch not in ARCHITECTURES:

@@ -362,20 +362,53 @@ def test_engine_keeps_the_embeddings_of_stored_examples_not_their_inputs(tmp_pat
     finally:
         tracemalloc.stop()
     assert retained < 15 * 6 * 60 * 80 * 4 / 4, retained
-    # Fast adaptation loads what it reads: the new examples (once to embed them, once for the
-    # refit) and, to recalibrate, recalibrate_max of them and the old ones.
+    # Fast adaptation loads what it reads: the new examples (once, to embed them and refit)
+    # and, to recalibrate, recalibrate_max of them and the old ones. It keeps the inputs it
+    # read for the next call, at most keep_inputs of them.
     loads = _counting_loads(monkeypatch)
     for img in synthetic.make_set(2, 9, ('011_banana',), SMALL)[0]:
         store.add(img, 'tripod')
+    one = 6 * 60 * 80 * 4
     engine.adapt_recipe = dataclasses.replace(adapt_recipe_for('cnn'), recalibrate='off')
     engine.adapt(2)
-    assert len(loads) == 4 and len(set(loads)) == 2 and _input_bytes_held(engine) == 0
+    assert len(loads) == len(set(loads)) == 2 and _input_bytes_held(engine) == 2 * one
     loads.clear()
     engine.adapt_recipe = dataclasses.replace(adapt_recipe_for('cnn'), recalibrate_max=6)
     engine.adapt(2)
-    assert len(loads) == 6 and _input_bytes_held(engine) == 0
+    assert len(loads) == 4 and _input_bytes_held(engine) == 6 * one
+    loads.clear()
+    engine.keep_inputs = 3
+    engine.adapt(2)  # the same examples as the last call: none loaded
+    assert loads == [] and _input_bytes_held(engine) == 3 * one
+    engine.keep_inputs = 0
+    engine.adapt(2)
+    assert len(loads) == 3 and _input_bytes_held(engine) == 0
     loads.clear()
     assert engine.prepare() == 17 and loads == []
+
+
+def _adapted_by_trainer(data, store, n_new, recipe):
+    """Return what the old engine made: trainer.adapt with every input in memory."""
+    from amph_perception.vision.classifier import embed_views, posteriors_from_embeddings
+    from amph_perception.vision.dataset import load_examples
+    model = model_from_bytes(data)[0]
+    images, labels, _, _ = load_examples(store.examples())
+    x, y = preprocess_batch(images, preprocessing_of(model)), np.array(labels)
+    feats = embed_views(model, x)  # one pass over every example
+    ref = adapt(model, x[-n_new:], y[-n_new:], x[:-n_new], y[:-n_new],
+                dataclasses.replace(recipe), features=(feats[-n_new:, 0], feats[:-n_new, 0]))
+    return ref, posteriors_from_embeddings(ref, feats), y
+
+
+def _assert_adapted_as(out, ref, post, y, n_new):
+    adapted = model_from_bytes(out.data)[0]
+    assert torch.allclose(_head(adapted), _head(ref), atol=1e-6)
+    assert adapted.temperature == pytest.approx(ref.temperature, rel=1e-6)
+    assert out.metrics['temperature'] == pytest.approx(ref.temperature, rel=1e-6)
+    assert out.metrics['accuracy'] == trainer.metrics_of(post, y)['accuracy']
+    assert out.metrics['ece'] == pytest.approx(trainer.metrics_of(post, y)['ece'], abs=1e-6)
+    assert out.metrics['new_accuracy'] == trainer.metrics_of(post[-n_new:],
+                                                             y[-n_new:])['accuracy']
 
 
 @pytest.mark.parametrize('recipe', [adapt_recipe_for('cnn'),
@@ -384,37 +417,26 @@ def test_engine_keeps_the_embeddings_of_stored_examples_not_their_inputs(tmp_pat
                                     AdaptRecipe(steps=40)],
                          ids=['the CNN\'s', 'replay subset, copies', 'anchored'])
 def test_engine_adapts_as_trainer_adapt_does_on_every_input(recipe, tmp_path):
-    from amph_perception.vision.classifier import embed_views, posteriors_from_embeddings
-    from amph_perception.vision.dataset import load_examples
     store = DatasetStore(tmp_path / 'data')
     synthetic.write_dataset(store, 5, 1, ('013_apple', '031_spoon', '062_dice'))
     base = RetrainEngine(store, ModelVersions(tmp_path / 'base'), 'cnn', epochs=1).full().data
-    for img in synthetic.make_set(3, 9, ('011_banana',), SMALL)[0]:
+    bananas = synthetic.make_set(5, 9, ('011_banana',), SMALL)[0]
+    for img in bananas[:3]:
         store.add(img, 'pinch')
-    outcomes = []
+    ref, post, y = _adapted_by_trainer(base, store, 3, recipe)
+    engines = []
     for prepared in (True, False):
         engine = RetrainEngine(store, ModelVersions(tmp_path / f'm{prepared}'), 'cnn',
                                adapt_recipe=dataclasses.replace(recipe))
         engine.load_current(base)
         if prepared:
             assert engine.prepare() == 18
-        outcomes.append(engine.adapt(3))
-    # The old engine: every input in memory, embedded in one pass, given to trainer.adapt.
-    model = model_from_bytes(base)[0]
-    images, labels, _, _ = load_examples(store.examples())
-    x, y = preprocess_batch(images, preprocessing_of(model)), np.array(labels)
-    feats = embed_views(model, x)
-    ref = adapt(model, x[-3:], y[-3:], x[:-3], y[:-3], dataclasses.replace(recipe),
-                features=(feats[-3:, 0], feats[:-3, 0]))
-    post = posteriors_from_embeddings(ref, feats)
-    for out in outcomes:
-        adapted = model_from_bytes(out.data)[0]
-        assert torch.allclose(_head(adapted), _head(ref), atol=1e-6)
-        assert adapted.temperature == pytest.approx(ref.temperature, rel=1e-6)
-        assert out.metrics['temperature'] == pytest.approx(ref.temperature, rel=1e-6)
-        assert out.metrics['accuracy'] == trainer.metrics_of(post, y)['accuracy']
-        assert out.metrics['ece'] == pytest.approx(trainer.metrics_of(post, y)['ece'],
-                                                   abs=1e-6)
-        assert out.metrics['new_accuracy'] == trainer.metrics_of(post[-3:], y[-3:])['accuracy']
-    assert torch.equal(_head(model_from_bytes(outcomes[0].data)[0]),
-                       _head(model_from_bytes(outcomes[1].data)[0]))
+        out = engine.adapt(3)
+        _assert_adapted_as(out, ref, post, y, 3)
+        engines.append((engine, out))
+    # A second call reads most inputs from those the first kept.
+    for img in bananas[3:]:
+        store.add(img, 'pinch')
+    engine, first = engines[0]
+    ref, post, y = _adapted_by_trainer(first.data, store, 4, recipe)
+    _assert_adapted_as(engine.adapt(4), ref, post, y, 4)

@@ -29,6 +29,10 @@ from amph_perception.vision.trainer import (adapt, adapt_recipe_for, augmented_v
 #: Stored examples loaded and embedded at a time (embed_views' batch): the inputs of one
 #: such batch are in memory, never the whole store's.
 EMBED_CHUNK = 256
+#: Inputs kept from one fast adaptation for the next (at most; 115 kB each): the new examples
+#: and those of the recalibration, which the next call mostly reads again (the same draws
+#: over nearly the same labels; 218 of 250 in bench_adapt_service's calls).
+KEEP_INPUTS = 300
 
 
 class RetrainError(Exception):
@@ -89,12 +93,15 @@ class RetrainEngine:
     """Train from the examples of a DatasetStore; keep versions in a ModelVersions folder."""
 
     def __init__(self, store, versions, architecture='cnn', epochs=0, holdout=0.25,
-                 adapt_newest=20, adapt_recipe=None, seed=0, preprocessing=None, init=None):
+                 adapt_newest=20, adapt_recipe=None, seed=0, preprocessing=None, init=None,
+                 keep_inputs=KEEP_INPUTS):
         """Configure; `epochs` 0 keeps the recipe's default.
 
         A full retrain preprocesses with `preprocessing` (default: the current one); fast
         adaptation keeps the current model's own. `init`: where a full retrain's CNN
         features start ('shapes' or 'scratch', pretrain.INITS; None: the recipe's).
+        `keep_inputs`: at most this many inputs of what the last fast adaptation read are
+        kept for the next (KEEP_INPUTS).
         """
         recipe_for(architecture)  # validates the name via build_model at training time
         if init is not None and init not in INITS:
@@ -111,9 +118,12 @@ class RetrainEngine:
         self.preprocessing = check_preprocessing(preprocessing or PREPROCESSING)
         self.current = None  # (model, ModelInfo)
         # Example PNG -> its embed_views row (about 2.7 kB for the CNN) for the feature layers
-        # of _features_of. The inputs (115 kB each) are not kept: what needs them loads them.
+        # of _features_of. The inputs (115 kB each) are loaded by what reads them; only
+        # those the last adaptation read are kept (_kept, at most keep_inputs).
         self._features = {}
         self._features_of = None
+        self.keep_inputs = int(keep_inputs)
+        self._kept = {}  # (PNG, preprocessing) -> input, of what the last adaptation read
         self._busy = threading.Lock()  # held by a training
         self._data = threading.Lock()  # held while the store is read or _features filled
 
@@ -128,12 +138,12 @@ class RetrainEngine:
         y = np.array([GRASPS.index(e.grasp) for e in kept], np.int64)
         return kept, x, y, skipped
 
-    def _embedded(self, model, examples):
+    def _embedded(self, model, examples, fresh=None):
         """Return (the readable `examples`, their embed_views (N, views, D), unreadable count).
 
         Each example is loaded, preprocessed and embedded once per feature layers (a full
         retrain changes them, features_key tells), EMBED_CHUNK at a time; only its
-        embedding is kept.
+        embedding is kept, and its input in `fresh` (a dict) if its PNG is a key there.
         """
         key = features_key(model)
         if key != self._features_of:
@@ -152,6 +162,8 @@ class RetrainEngine:
             else:
                 batch[len(pending)] = preprocess(image, method)
                 pending.append(ex)
+                if fresh is not None and ex.png in fresh:
+                    fresh[ex.png] = batch[len(pending) - 1].copy()
             if pending and (len(pending) == EMBED_CHUNK or i == len(todo) - 1):
                 for done, row in zip(pending, embed_views(model, batch[:len(pending)])):
                     self._features[done.png] = row
@@ -229,7 +241,11 @@ class RetrainEngine:
         # refit and the figures after: three forward passes over every example were two
         # thirds of the call.
         with self._data:
-            examples, feats, skipped = self._embedded(model, self.store.examples())
+            stored = self.store.examples()
+            # The newest examples' inputs, loaded here if they are not embedded yet, serve
+            # the refit too.
+            fresh = {e.png: None for e in stored[-newest:]} if newest > 0 else {}
+            examples, feats, skipped = self._embedded(model, stored, fresh)
         if not examples:
             raise RetrainError('no stored examples to adapt from')
         y = np.array([GRASPS.index(e.grasp) for e in examples], np.int64)
@@ -239,7 +255,7 @@ class RetrainEngine:
         before = (metrics_of(posteriors_from_embeddings(model, feats[:n_old]), y_old)
                   if len(y_old) else None)
         recipe = self.adapt_recipe or adapt_recipe_for(info.architecture, self.seed)
-        adapted = self._refit(model, examples, y, feats, n_new, recipe)
+        adapted = self._refit(model, examples, y, feats, n_new, recipe, fresh)
         post = posteriors_from_embeddings(adapted, feats)
         after = metrics_of(post[:n_old], y_old) if len(y_old) else None
         on_new = metrics_of(post[n_old:], y_new)
@@ -258,7 +274,7 @@ class RetrainEngine:
                        temperature_source=temperature_source)
         return self._finish('adapt', adapted, metrics, len(y), start, info.architecture)
 
-    def _refit(self, model, examples, y, feats, n_new, recipe):
+    def _refit(self, model, examples, y, feats, n_new, recipe, fresh):
         """Return trainer.adapt's model for the newest `n_new` of `examples`, from `feats`.
 
         The same model as trainer.adapt(model, new inputs, new labels, old inputs, old
@@ -266,7 +282,7 @@ class RetrainEngine:
         examples' and those of its recalibration. The replay of old examples
         (recipe.max_replay) and the recalibration are done here, with the same draws of
         adapt()'s generator; adapt() is given the replayed examples' embeddings and refits
-        the output layer.
+        the output layer. `fresh`: inputs loaded by this call (PNG -> input or None).
         """
         recipe.check()
         method = preprocessing_of(model)
@@ -275,7 +291,8 @@ class RetrainEngine:
         rng = np.random.default_rng(recipe.seed)
         replay = (balanced_replay(y_old, recipe.max_replay, rng) if n_old > recipe.max_replay
                   else np.arange(n_old))
-        x_new = self._reload(examples[n_old:], method)
+        read = {}
+        x_new = self._reload(examples[n_old:], method, fresh, read)
         # adapt() reads old inputs only to recalibrate, which it is not asked to do here:
         # it gets one zero input standing for every replayed one (no memory per example).
         old_inputs = np.broadcast_to(np.zeros(x_new.shape[1:], np.float32),
@@ -288,7 +305,8 @@ class RetrainEngine:
             # up to recalibrate_max - n_new replayed old ones spread over the grasps.
             y_replay = y_old[replay]
             pick = balanced_replay(y_replay, max(0, recipe.recalibrate_max - n_new), rng)
-            x_old = self._reload([examples[int(i)] for i in replay[pick]], method)
+            x_old = self._reload([examples[int(i)] for i in replay[pick]], method, fresh,
+                                 read)
             views = augmented_views(np.concatenate([x_new, x_old]), 1, recipe.seed + 1)
             # (classifier.embed_views: these views are not stored examples, _features is
             # for those.)
@@ -298,15 +316,35 @@ class RetrainEngine:
                           for v in range(seen.shape[1])]
             adapted.temperature = fit_temperature(logits,
                                                   np.concatenate([y_new, y_replay[pick]]))
+        # What this call read, the recalibration's old examples first: the next call reads
+        # most of them again (the same draws), and this call's new examples less often.
+        order = sorted(read, key=lambda k: k[0] in fresh)
+        self._kept = {k: read[k].copy() for k in order[:max(self.keep_inputs, 0)]}
         return adapted
 
-    @staticmethod
-    def _reload(examples, method):
-        """Return the inputs of examples readable when embedded (ValueError if one is not)."""
-        kept, x, skipped = load_inputs(examples, method)
-        if skipped:
-            missing = sorted({e.id for e in examples} - {e.id for e in kept})
+    def _reload(self, examples, method, fresh, read):
+        """Return the inputs of examples readable when embedded (ValueError if one is not).
+
+        Each comes from `fresh` (loaded by this call), the inputs kept from the last
+        adaptation, or its PNG; all are noted in `read`.
+        """
+        x = np.empty((len(examples), channels_of(method), HEIGHT, WIDTH), np.float32)
+        todo = []
+        for i, ex in enumerate(examples):
+            row = fresh.get(ex.png)
+            if row is None:
+                row = self._kept.get((ex.png, method))
+            if row is None:
+                todo.append(i)
+            else:
+                x[i] = read[ex.png, method] = row
+        kept, loaded, _skipped = load_inputs([examples[i] for i in todo], method)
+        if len(kept) < len(todo):
+            missing = sorted({examples[i].id for i in todo} - {e.id for e in kept})
             raise ValueError(f'stored example {missing[0]} became unreadable')
+        for i, row in zip(todo, loaded):
+            x[i] = row
+            read[examples[i].png, method] = row
         return x
 
     def _finish(self, kind, model, metrics, n, start, architecture=None):
