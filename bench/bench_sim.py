@@ -83,16 +83,24 @@ def real_time_factor(seconds=10.0, hand_params=None, clock=time.perf_counter, se
                 start = clock()
                 world.step(steps)
             else:
-                hand, indices, c = world.hand, world._indices, world.client
+                chains, c = world._chains, world.client
                 start = clock()
                 for torques in recorded:
-                    pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL,
-                                                 forces=torques, physicsClientId=c)
+                    for body, indices, part in chains:
+                        pb.setJointMotorControlArray(body, indices, pb.TORQUE_CONTROL,
+                                                     forces=torques[part], physicsClientId=c)
                     pb.stepSimulation(physicsClientId=c)
             rates.append(steps * world.timestep / (clock() - start))
         finally:
             world.close()
     return tuple(rates)
+
+
+def _touching(world):
+    """Return whether any of the hand's bodies touches the object."""
+    import pybullet as pb
+    return any(pb.getContactPoints(body, world.object, physicsClientId=world.client)
+               for body in world.hand_bodies)
 
 
 def step_breakdown(seconds=4.0, obj='025_mug', grasp='cylindrical', **world_options):
@@ -115,18 +123,16 @@ def step_breakdown(seconds=4.0, obj='025_mug', grasp='cylindrical', **world_opti
             _place(world, obj)
         world.step(10)
         world.set_setpoints(dict(zip(MOTOR_NAMES, load_postures()[grasp].targets)))
-        hand, indices, c, dt = world.hand, world._indices, world.client, world.timestep
+        c, dt = world.client, world.timestep
         names, model_step = world.joint_names, world.model.step_lists
         for _ in range(int(seconds / dt)):
-            touching = bool(obj) and bool(pb.getContactPoints(hand, world.object,
-                                                              physicsClientId=c))
+            touching = bool(obj) and _touching(world)
             t0 = clock()
-            states = pb.getJointStates(hand, indices, physicsClientId=c)
+            states = world.joint_states()
             t1 = clock()
             torques = model_step(names, [s[0] for s in states], [s[1] for s in states], dt)
             t2 = clock()
-            pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL, forces=torques,
-                                         physicsClientId=c)
+            world.apply_torques(torques)
             t3 = clock()
             pb.stepSimulation(physicsClientId=c)
             t4 = clock()
@@ -165,9 +171,9 @@ def solver_rows(world):
     import pybullet as pb
     c = world.client
     limits = 0
-    states = pb.getJointStates(world.hand, world._indices, physicsClientId=c)
-    for i, state in zip(world._indices, states):
-        info = pb.getJointInfo(world.hand, i, physicsClientId=c)
+    for name, state in zip(world.joint_names, world.joint_states()):
+        info = pb.getJointInfo(world.joint_body[name], world.joint_index[name],
+                               physicsClientId=c)
         limits += (state[0] <= info[8]) + (state[0] >= info[9])
     cache = {}
 
@@ -215,17 +221,14 @@ def rows_table(names, seeds=(0, 1, 2, 3), seconds=10.0):
                 world.step(10)
                 world.set_setpoints(dict(zip(MOTOR_NAMES,
                                              load_postures()['cylindrical'].targets)))
-                hand, indices, names_, dt = (world.hand, world._indices, world.joint_names,
-                                             world.timestep)
+                names_, dt = world.joint_names, world.timestep
                 for _ in range(int(seconds / dt)):
                     rows = solver_rows(world)
-                    touching = bool(pb.getContactPoints(hand, world.object,
-                                                        physicsClientId=c))
-                    states = pb.getJointStates(hand, indices, physicsClientId=c)
+                    touching = _touching(world)
+                    states = world.joint_states()
                     torques = world.model.step_lists(names_, [s[0] for s in states],
                                                      [s[1] for s in states], dt)
-                    pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL,
-                                                 forces=torques, physicsClientId=c)
+                    world.apply_torques(torques)
                     t0 = time.thread_time()
                     analytics = pb.stepSimulation(physicsClientId=c)
                     rows['step_us'] = 1e6 * (time.thread_time() - t0)
@@ -313,6 +316,10 @@ def _settings():
         'default': {},
         # The hand on a fixed mount with three slides instead of a floating base.
         'mount_base': dict(base='mount'),
+        # The hand fixed in the simulation's frame (the world moves round it instead): its
+        # one multibody on a fixed base, or split into the palm and a multibody per finger.
+        'fixed_base': dict(base='fixed'),
+        'split_hand': dict(base='split'),
         # The little finger's phalanges with twice a solid cylinder's inertia (instead of the
         # default 1.5x, hand_model.INERTIA_SCALE; the tips' mass on top either way).
         'little_inertia_2x': dict(inertia_scale={'little': 2.0}),
@@ -365,7 +372,7 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction',
             'mount_base', 'little_inertia_2x', 'lean_broadphase', 'before_hinge_fix',
             'split_impulse', 'no_tip_mass', 'no_little_armature', 'index_moment_arms',
-            'no_cone_friction')
+            'no_cone_friction', 'fixed_base', 'split_hand')
 
 
 def rtf_section():

@@ -333,5 +333,57 @@ def mount_urdf(hand_text, rpy, z_axis):
     return text.replace('<robot name="amph_hand">', '<robot name="amph_hand_mounted">', 1)
 
 
+def split_urdf(hand_text):
+    """Return `hand_text` (a hand URDF) as one URDF per branch of the palm: {name: text}.
+
+    'palm': the palm and what is fixed to it (the camera); then, in the file's order, each
+    finger and the thumb ('index', ..., 'thumb'): a root link, NAME_root, with nothing but
+    a negligible inertial, standing where the palm's frame is, and the branch's links and
+    joints as they are. Loaded with fixed bases at the palm's pose, the parts are the hand
+    held still: with the palm fixed the branches do not move one another (their joint-space
+    mass matrix is block-diagonal), so each can be its own multibody (World(base='split')).
+    """
+    import xml.etree.ElementTree as ET
+    robot = ET.fromstring(hand_text)
+    links = {link.get('name'): link for link in robot.findall('link')}
+    children = {}
+    for joint in robot.findall('joint'):
+        children.setdefault(joint.find('parent').get('link'), []).append(joint)
+
+    def branch(joint):
+        out, todo = [], [joint]
+        while todo:
+            j = todo.pop(0)
+            out.append(j)
+            todo[:0] = children.get(j.find('child').get('link'), [])
+        return out
+
+    def robot_text(name, elements):
+        root = ET.Element('robot', name=f'{robot.get("name")}_{name}')
+        root.extend(robot.findall('material'))
+        root.extend(elements)
+        return ET.tostring(root, encoding='unicode') + '\n'
+
+    fixed = [j for j in children.get('palm', []) if j.get('type') == 'fixed']
+    parts = {'palm': robot_text('palm', [links['palm']] + [
+        links[j.find('child').get('link')] for j in fixed] + fixed)}
+    for joint in children.get('palm', []):
+        if joint.get('type') == 'fixed':
+            continue
+        name = joint.find('child').get('link').split('_')[0]
+        root = ET.fromstring(f'<link name="{name}_root">\n'
+                             + _inertial(CARRIAGE_MASS, (0.0, 0.0, 0.0), 1e-8, 1e-8, 1e-8)
+                             + '  </link>')
+        joints = []
+        for j in branch(joint):
+            j = ET.fromstring(ET.tostring(j))
+            if j.find('parent').get('link') == 'palm':
+                j.find('parent').set('link', root.get('name'))
+            joints.append(j)
+        parts[name] = robot_text(name, [root] + [
+            links[j.find('child').get('link')] for j in joints] + joints)
+    return parts
+
+
 if __name__ == '__main__':
     print(generate_urdf(), end='')

@@ -10,7 +10,8 @@ def external_view(world, width=320, height=240, eye_offset=(0.15, -0.13, 0.16),
 
     look_at is a palm-frame point (default: in front of the palm at the fingers).
     """
-    target = np.array(world.palm_to_world(look_at))
+    # pybullet's frame: the world's less the hand's travel on a base fixed in its frame.
+    target = np.array(world.palm_to_world(look_at)) - world.frame_offset
     eye = target + np.array(eye_offset)
     view = pb.computeViewMatrix(tuple(eye), tuple(target), (0, 0, 1))
     proj = pb.computeProjectionMatrixFOV(45, width / height, 0.01, 5.0)

@@ -56,6 +56,17 @@ IMPLICIT_CYLINDERS = False
 #: CPU, load 6.5), and neither was a fixed base (16.2 iterations; at a fixed 20 iterations
 #: 268-270 vs 257 us a step), so the base stays floating.
 HAND_BASE = 'floating'
+#: The bases: HAND_BASE's two, and two that keep the hand fixed in the simulation's frame
+#: (HAND_FRAME_BASES): 'fixed', the hand's one multibody on a fixed base, and 'split', one
+#: fixed-base multibody for the palm and one for each finger and the thumb
+#: (hand_model.split_urdf). There move_hand moves the rest of the world instead: the
+#: scene's fixed bodies stand where they are in the world less the hand's travel, and the
+#: gravity has the hand's acceleration taken off (World._frame_step).
+HAND_BASES = ('floating', 'mount', 'fixed', 'split')
+HAND_FRAME_BASES = ('fixed', 'split')
+GRAVITY = np.array((0.0, 0.0, -9.81))
+#: Where the stand waits while no object is offered.
+STAND_AWAY = (0.0, -5.0, -2.0)
 #: The hand's links' collision filter group (a bit of pybullet's own: 1 dynamic, 2 static).
 HAND_COLLISION_GROUP = 4
 #: Collide the floor as a slab, not an infinite plane (whose bounding box overlaps every
@@ -145,6 +156,20 @@ def mounted_hand_urdf_path(hand_path):
                                  tuple(float(v) for v in rot.T @ (0.0, 0.0, 1.0)))
     name = os.path.splitext(os.path.basename(hand_path))[0]
     return _write_if_changed(os.path.join(objects.cache_dir(), f'{name}_mounted.urdf'), text)
+
+
+def split_hand_urdf_paths(hand_path):
+    """Return {part: URDF path} of the hand `hand_path` split at the palm, cached.
+
+    hand_model.split_urdf: the palm (with the camera) and each finger and the thumb on a
+    root of its own, all to be loaded with fixed bases at the palm's pose.
+    """
+    with open(hand_path, encoding='utf-8') as stream:
+        parts = hand_model.split_urdf(stream.read())
+    name = os.path.splitext(os.path.basename(hand_path))[0]
+    return {part: _write_if_changed(os.path.join(objects.cache_dir(), f'{name}_{part}.urdf'),
+                                    text)
+            for part, text in parts.items()}
 
 
 def hand_urdf_path(implicit_cylinders=False, inertia_scale=None, tip_mass=None):
@@ -260,7 +285,12 @@ class World:
         spinning_friction: None, the fingers' SPINNING_FRICTION and each object's own; a
         number sets both (0 spares every contact point its spinning-friction row).
         base: HAND_BASE ('mount': slides on a fixed mount, or 'floating': a free base
-        held by a constraint); the hand translates the same way either way (move_hand).
+        held by a constraint; or one of HAND_FRAME_BASES, 'fixed' or 'split': the hand
+        fixed in the simulation's frame, whole or as a multibody per finger, and the
+        world moved round it); the hand translates the same way in all four (move_hand).
+        With the hand fixed in its frame, pybullet's positions are the world's less
+        frame_offset (World's own methods take and give world positions), and Bullet's
+        velocity damping of the object (0.04) acts on its velocity relative to the hand.
         inertia_scale: the phalanges' inertia factors ({finger: factor}; None:
         hand_model.INERTIA_SCALE, the committed URDF's).
         lean_broadphase: True, the floor collides as a slab under z = 0 and the hand's
@@ -275,15 +305,15 @@ class World:
         The hand before this round: World(inertia_scale={}, tip_mass=False,
         split_impulse=True, hand_params=HandParams(arm_scale={})).
         """
-        if base not in ('mount', 'floating'):
-            raise ValueError(f"base must be 'mount' or 'floating', not {base!r}")
+        if base not in HAND_BASES:
+            raise ValueError(f'base must be one of {", ".join(HAND_BASES)}, not {base!r}')
         self.base = base
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         self.timestep = float(timestep)
         self.collision = collision
         c = self.client
         pb.setTimeStep(self.timestep, physicsClientId=c)
-        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setGravity(*GRAVITY, physicsClientId=c)
         pb.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations),
                                      solverResidualThreshold=float(solver_residual),
                                      contactBreakingThreshold=float(contact_threshold),
@@ -308,12 +338,16 @@ class World:
         self.floor = pb.createMultiBody(0, plane, floor_vis, physicsClientId=c)
         wall_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(0.01, 3, 2),
                                         rgbaColor=(0.8, 0.8, 0.78, 1), physicsClientId=c)
-        self.wall = pb.createMultiBody(0, -1, wall_vis, basePosition=(1.2, 0, 1.0),
-                                       physicsClientId=c)
+        self.wall = pb.createMultiBody(0, -1, wall_vis, physicsClientId=c)
         side_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(3, 0.01, 2),
                                         rgbaColor=(0.75, 0.78, 0.8, 1), physicsClientId=c)
-        self.side_wall = pb.createMultiBody(0, -1, side_vis, basePosition=(0, -1.2, 1.0),
-                                            physicsClientId=c)
+        self.side_wall = pb.createMultiBody(0, -1, side_vis, physicsClientId=c)
+        # Where the scene's fixed bodies stand in the world. With the hand fixed in the
+        # simulation's frame (HAND_FRAME_BASES) they stand at these less the hand's travel.
+        self._frame_offset = np.zeros(3)
+        self._statics = {}
+        self._put_static(self.floor, (0.0, 0.0, 0.0))
+        self.set_wall_distance(1.2)
         self.stand = None
         self._stand_width = None
         self._make_stand(STAND_SIZE)
@@ -323,21 +357,45 @@ class World:
         self.hand_urdf = hand_urdf_path(implicit_cylinders, inertia_scale, tip_mass)
         if base == 'mount':
             self.hand_urdf = mounted_hand_urdf_path(self.hand_urdf)
-            self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, useFixedBase=True,
-                                    flags=flags, physicsClientId=c)
+            bodies = [pb.loadURDF(self.hand_urdf, HAND_POSITION, useFixedBase=True,
+                                  flags=flags, physicsClientId=c)]
+        elif base == 'floating':
+            bodies = [pb.loadURDF(self.hand_urdf, HAND_POSITION, HAND_ORIENTATION,
+                                  flags=flags, physicsClientId=c)]
         else:
-            self.hand = pb.loadURDF(self.hand_urdf, HAND_POSITION, HAND_ORIENTATION,
-                                    flags=flags, physicsClientId=c)
+            # The palm frame where the floating base's constraint holds it: the palm's
+            # centre of mass at HAND_POSITION.
+            paths = (split_hand_urdf_paths(self.hand_urdf).values() if base == 'split'
+                     else [self.hand_urdf])
+            bodies = [pb.loadURDF(path, HAND_POSITION, HAND_ORIENTATION, useFixedBase=True,
+                                  flags=flags, physicsClientId=c) for path in paths]
+            shift = np.array(HAND_POSITION) - pb.getBasePositionAndOrientation(
+                bodies[0], physicsClientId=c)[0]
+            for body in bodies:
+                here = pb.getBasePositionAndOrientation(body, physicsClientId=c)[0]
+                pb.resetBasePositionAndOrientation(body, tuple(np.array(here) + shift),
+                                                   HAND_ORIENTATION, physicsClientId=c)
+        #: The hand's multibody (on base 'split', the palm's; the fingers are in hand_bodies).
+        self.hand = bodies[0]
+        self.hand_bodies = tuple(bodies)
         self.joint_index = {}
         self.link_index = {}
+        #: The body of each joint (joint_index) and link (link_index) by name.
+        self.joint_body = {}
+        self.link_body = {'palm': self.hand} if base == 'split' else {}
         slides = {}
-        for i in range(pb.getNumJoints(self.hand, physicsClientId=c)):
-            info = pb.getJointInfo(self.hand, i, physicsClientId=c)
-            self.link_index[info[12].decode()] = i
-            if info[2] == pb.JOINT_REVOLUTE:
-                self.joint_index[info[1].decode()] = i
-            elif info[2] == pb.JOINT_PRISMATIC:
-                slides[info[1].decode()] = i
+        for body in bodies:
+            for i in range(pb.getNumJoints(body, physicsClientId=c)):
+                info = pb.getJointInfo(body, i, physicsClientId=c)
+                self.link_index[info[12].decode()] = i
+                self.link_body[info[12].decode()] = body
+                if info[2] == pb.JOINT_REVOLUTE:
+                    self.joint_index[info[1].decode()] = i
+                    self.joint_body[info[1].decode()] = body
+                elif info[2] == pb.JOINT_PRISMATIC:
+                    slides[info[1].decode()] = i
+        if base == 'split':
+            self.link_index['palm'] = -1
         #: The palm's link (-1: the base) and the mount's slides, world x, y, z (mount only).
         self.palm_link = self.link_index['palm'] if base == 'mount' else -1
         if base == 'mount':
@@ -349,10 +407,23 @@ class World:
             pb.resetBasePositionAndOrientation(self.hand, self._mount_origin, (0, 0, 0, 1),
                                                physicsClientId=c)
         self._slides = [slides[n] for n in hand_model.MOUNT_JOINTS] if slides else []
-        hand_links = [i for name, i in self.link_index.items()
-                      if name not in ('carriage_x', 'carriage_y')]
+        hand_links = [(body, i) for body in bodies for i in
+                      [-1] + list(range(pb.getNumJoints(body, physicsClientId=c)))]
+        carriages = {self.link_index.get(n) for n in ('carriage_x', 'carriage_y')}
+        hand_links = [(b, i) for b, i in hand_links if i not in carriages]
         self.joint_names = tuple(self.joint_index)
         self._indices = [self.joint_index[n] for n in self.joint_names]
+        #: (body, joint indices, their slice of joint_names) for each of hand_bodies that
+        #: has joints, in joint_names order.
+        self._chains = []
+        for n, name in enumerate(self.joint_names):
+            body = self.joint_body[name]
+            if not self._chains or self._chains[-1][0] != body:
+                self._chains.append((body, [], n))
+            self._chains[-1][1].append(self.joint_index[name])
+        self._chains = [(b, idx, slice(n, n + len(idx))) for b, idx, n in self._chains]
+        if len({b for b, _, _ in self._chains}) != len(self._chains):
+            raise ValueError('a body\'s joints are not together in the URDF')
         self.model = TendonHand(hand_params)
         # The hinges' Coulomb friction, solved implicitly by the velocity motors (stable at
         # any timestep); the tendon torques are added on top each step. These implicit
@@ -362,24 +433,26 @@ class World:
         # instead of them dropped grasps.
         self.hinge_friction = bool(hinge_friction)
         friction = self.model.params.spring.friction if hinge_friction else 0.0
-        pb.setJointMotorControlArray(self.hand, self._indices, pb.VELOCITY_CONTROL,
-                                     targetVelocities=[0.0] * len(self._indices),
-                                     forces=[friction] * len(self._indices),
-                                     physicsClientId=c)
-        for i in hand_links + [-1]:
-            pb.changeDynamics(self.hand, i, lateralFriction=FINGER_FRICTION,
+        for body, indices, _ in self._chains:
+            pb.setJointMotorControlArray(body, indices, pb.VELOCITY_CONTROL,
+                                         targetVelocities=[0.0] * len(indices),
+                                         forces=[friction] * len(indices),
+                                         physicsClientId=c)
+        for body, i in hand_links:
+            pb.changeDynamics(body, i, lateralFriction=FINGER_FRICTION,
                               spinningFriction=(SPINNING_FRICTION if spinning_friction is None
                                                 else self.spinning_friction),
                               rollingFriction=self.rolling_friction,
                               jointDamping=0.0, physicsClientId=c)
             # The hand never reaches the floor (it hangs 45 cm up and only lifts).
-            pb.setCollisionFilterPair(self.hand, self.floor, i, -1, 0, physicsClientId=c)
+            pb.setCollisionFilterPair(body, self.floor, i, -1, 0, physicsClientId=c)
             # Its links never collide with each other (no URDF_USE_SELF_COLLISION), but as
             # pybullet's default group they made broadphase pairs (about 75, every step
             # checked and turned away in the narrow phase): a group of their own, masked
             # out of their own mask, keeps them out of the pair cache.
-            if lean_broadphase:
-                pb.setCollisionFilterGroupMask(self.hand, i, HAND_COLLISION_GROUP,
+            if lean_broadphase or base == 'split':
+                # (The split hand's parts would collide with one another otherwise.)
+                pb.setCollisionFilterGroupMask(body, i, HAND_COLLISION_GROUP,
                                                0xFFFF & ~HAND_COLLISION_GROUP,
                                                physicsClientId=c)
         self.base_constraint = None
@@ -390,6 +463,8 @@ class World:
             pb.changeConstraint(self.base_constraint, maxForce=BASE_FORCE,
                                 physicsClientId=c)
         self.hand_position = HAND_POSITION
+        self._frame_target, self._frame_speed = np.zeros(3), np.zeros(3)
+        self._frame_moving = False
         self.object = None
         self.object_name = ''
         self.sim_time = 0.0
@@ -404,10 +479,24 @@ class World:
             self.client = None
 
     # ------------------------------------------------------------------ hand
+    def joint_states(self):
+        """Return pybullet's joint states of the hand's joints, in joint_names order."""
+        c = self.client
+        if len(self._chains) == 1:
+            return pb.getJointStates(self.hand, self._indices, physicsClientId=c)
+        return [state for body, indices, _ in self._chains
+                for state in pb.getJointStates(body, indices, physicsClientId=c)]
+
+    def apply_torques(self, torques):
+        """Apply joint torques (joint_names order) for the next physics step."""
+        c = self.client
+        for body, indices, part in self._chains:
+            pb.setJointMotorControlArray(body, indices, pb.TORQUE_CONTROL,
+                                         forces=torques[part], physicsClientId=c)
+
     def read_joints(self):
         """Refresh and return the finger joint angles (dict name -> rad)."""
-        states = pb.getJointStates(self.hand, self._indices, physicsClientId=self.client)
-        for name, state in zip(self.joint_names, states):
+        for name, state in zip(self.joint_names, self.joint_states()):
             self._angles[name] = state[0]
             self._speeds[name] = state[1]
         return dict(self._angles)
@@ -415,20 +504,59 @@ class World:
     def step(self, n=1):
         """Advance the tendon model and the physics by n timesteps."""
         c = self.client
-        names, indices, hand, dt = self.joint_names, self._indices, self.hand, self.timestep
+        names, dt = self.joint_names, self.timestep
         step_lists = self.model.step_lists
+        joint_states, apply_torques = self.joint_states, self.apply_torques
         for _ in range(n):
-            states = pb.getJointStates(hand, indices, physicsClientId=c)
+            states = joint_states()
             angles = [s[0] for s in states]
             speeds = [s[1] for s in states]
-            torques = step_lists(names, angles, speeds, dt)
-            pb.setJointMotorControlArray(hand, indices, pb.TORQUE_CONTROL, forces=torques,
-                                         physicsClientId=c)
+            apply_torques(step_lists(names, angles, speeds, dt))
+            if self._frame_moving:
+                self._frame_step()
             pb.stepSimulation(physicsClientId=c)
             self.sim_time += dt
         if n:
             self._angles.update(zip(names, angles))
             self._speeds.update(zip(names, speeds))
+
+    def _frame_step(self):
+        """Move the hand's frame one step along its drive (a base in HAND_FRAME_BASES).
+
+        The hand stays where it is in the simulation; its world travel (frame_offset)
+        follows move_hand's target as the floating base's constraint and the mount's
+        slides do (BASE_GAIN of the distance a step), the scene's fixed bodies stand where
+        they are in the world less that travel, and the gravity has the frame's
+        acceleration taken off: in the hand's frame, which only translates, that is the
+        same motion of the object relative to the hand.
+        """
+        dt = self.timestep
+        offset = self._frame_offset + BASE_GAIN * (self._frame_target - self._frame_offset)
+        speed = (offset - self._frame_offset) / dt
+        accel = (speed - self._frame_speed) / dt
+        if (np.abs(self._frame_target - offset).max() < 1e-9
+                and np.abs(speed).max() < 1e-7):
+            offset, speed, self._frame_moving = self._frame_target.copy(), speed * 0.0, False
+        self._frame_offset, self._frame_speed = offset, speed
+        pb.setGravity(*(GRAVITY - accel), physicsClientId=self.client)
+        for body, (position, orientation) in self._statics.items():
+            pb.resetBasePositionAndOrientation(body, tuple(np.array(position) - offset),
+                                               orientation, physicsClientId=self.client)
+
+    def _put_static(self, body, position, orientation=(0.0, 0.0, 0.0, 1.0)):
+        """Put a fixed body of the scene (floor, walls, stand) at a world pose."""
+        self._statics[body] = (tuple(float(v) for v in position), tuple(orientation))
+        pb.resetBasePositionAndOrientation(body, tuple(np.array(position) - self._frame_offset),
+                                           orientation, physicsClientId=self.client)
+
+    @property
+    def frame_offset(self):
+        """Return where the simulation's origin is in the world (m; see HAND_FRAME_BASES).
+
+        Zero unless the hand is fixed in the simulation's frame and move_hand moved it.
+        pybullet's own positions (of links, bodies, cameras) are the world's less this.
+        """
+        return tuple(float(v) for v in self._frame_offset)
 
     def set_setpoints(self, targets):
         """Set motor targets (dict MOTOR_NAMES -> rad)."""
@@ -448,6 +576,14 @@ class World:
         offset from HAND_POSITION (BASE_GAIN of the way each step), at most BASE_FORCE.
         """
         self.hand_position = tuple(float(v) for v in position)
+        if self.base in HAND_FRAME_BASES:
+            if max(abs(a - b) for a, b in zip(orientation, HAND_ORIENTATION)) > 1e-6:
+                raise ValueError(f'the hand on base {self.base!r} only translates '
+                                 '(orientation HAND_ORIENTATION)')
+            target = np.array(self.hand_position) - HAND_POSITION
+            if np.abs(target - self._frame_target).max() > 0:
+                self._frame_target, self._frame_moving = target, True
+            return
         if self.base_constraint is not None:
             pb.changeConstraint(self.base_constraint, jointChildPivot=self.hand_position,
                                 jointChildFrameOrientation=orientation, maxForce=BASE_FORCE,
@@ -468,8 +604,27 @@ class World:
             pb.resetBasePositionAndOrientation(self.hand, HAND_POSITION, HAND_ORIENTATION,
                                                physicsClientId=c)
             pb.resetBaseVelocity(self.hand, (0, 0, 0), (0, 0, 0), physicsClientId=c)
-        for i in self._slides + self._indices:
+        for i in self._slides:
             pb.resetJointState(self.hand, i, 0.0, 0.0, physicsClientId=c)
+        for body, indices, _ in self._chains:
+            for i in indices:
+                pb.resetJointState(body, i, 0.0, 0.0, physicsClientId=c)
+        if self.base in HAND_FRAME_BASES:
+            if self.object is not None:
+                # The object stays where it is in the world, as it does when a floating
+                # hand is put back.
+                pos, orn = pb.getBasePositionAndOrientation(self.object, physicsClientId=c)
+                speed, spin = pb.getBaseVelocity(self.object, physicsClientId=c)
+                pb.resetBasePositionAndOrientation(
+                    self.object, tuple(np.array(pos) + self._frame_offset), orn,
+                    physicsClientId=c)
+                pb.resetBaseVelocity(self.object, tuple(np.array(speed) + self._frame_speed),
+                                     spin, physicsClientId=c)
+            self._frame_offset, self._frame_speed = np.zeros(3), np.zeros(3)
+            self._frame_target, self._frame_moving = np.zeros(3), False
+            pb.setGravity(*GRAVITY, physicsClientId=c)
+            for body, (position, orientation) in list(self._statics.items()):
+                self._put_static(body, position, orientation)
         self.move_hand(HAND_POSITION)
         self.model.reset()
         self.read_joints()
@@ -489,7 +644,7 @@ class World:
         pos, orn = pb.getBasePositionAndOrientation(self.hand, physicsClientId=self.client)
         rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         com_local = pb.getDynamicsInfo(self.hand, -1, physicsClientId=self.client)[3]
-        return tuple(np.array(pos) - rot @ np.array(com_local)), orn
+        return tuple(np.array(pos) - rot @ np.array(com_local) + self._frame_offset), orn
 
     # --------------------------------------------------------------- objects
     def remove_object(self):
@@ -497,8 +652,7 @@ class World:
         if self.object is not None:
             pb.removeBody(self.object, physicsClientId=self.client)
         self.object, self.object_name = None, ''
-        pb.resetBasePositionAndOrientation(self.stand, (0, -5, -2), (0, 0, 0, 1),
-                                           physicsClientId=self.client)
+        self._put_static(self.stand, STAND_AWAY)
 
     def load_object(self, name):
         """Load `name` (replacing any object) out of the way; return its spec."""
@@ -564,13 +718,14 @@ class World:
         if self.stand is not None and abs(width - self._stand_width) < 1e-4:
             return
         if self.stand is not None:
+            self._statics.pop(self.stand, None)
             pb.removeBody(self.stand, physicsClientId=c)
         half = (width / 2, width / 2, 0.5)
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
         vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half,
                                    rgbaColor=(0.35, 0.35, 0.38, 1), physicsClientId=c)
-        self.stand = pb.createMultiBody(0, col, vis, basePosition=(0, -5, -2),
-                                        physicsClientId=c)
+        self.stand = pb.createMultiBody(0, col, vis, physicsClientId=c)
+        self._put_static(self.stand, STAND_AWAY)
         self._stand_width = width
 
     def object_half_depth(self, yaw):
@@ -592,7 +747,7 @@ class World:
         orn = pb.getQuaternionFromEuler((roll, pitch, yaw))
         rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         com = np.array(meta['com'])
-        origin = np.array(point) - rot @ centre
+        origin = np.array(point) - self._frame_offset - rot @ centre
         # pybullet places the inertial frame (the centre of mass) at the base position.
         pb.resetBasePositionAndOrientation(self.object, tuple(origin + rot @ com), orn,
                                            physicsClientId=c)
@@ -602,28 +757,27 @@ class World:
                                 for z in (lo[2], hi[2])])
             bottom = float((origin + corners @ rot.T)[:, 2].min())
             stand_xy = (origin + rot @ com)[:2]
-            pb.resetBasePositionAndOrientation(self.stand, (stand_xy[0], stand_xy[1],
-                                                            bottom - 0.5 - 0.0005),
-                                               (0, 0, 0, 1), physicsClientId=c)
+            self._put_static(self.stand, np.array((stand_xy[0], stand_xy[1],
+                                                   bottom - 0.5 - 0.0005)) + self._frame_offset)
 
     def object_position(self):
         """Return the object's world centre of mass, or None."""
         if self.object is None:
             return None
-        return pb.getBasePositionAndOrientation(self.object, physicsClientId=self.client)[0]
+        position = pb.getBasePositionAndOrientation(self.object, physicsClientId=self.client)[0]
+        return tuple(float(v) for v in np.array(position) + self._frame_offset)
 
     def drop_stand(self):
         """Move the stand away (the object is then only held by the hand)."""
-        pb.resetBasePositionAndOrientation(self.stand, (0, -5, -2), (0, 0, 0, 1),
-                                           physicsClientId=self.client)
+        self._put_static(self.stand, STAND_AWAY)
 
     # ----------------------------------------------------------------- camera
     def camera_pose(self):
         """Return the palm camera's world position and rotation matrix (x optical, z up)."""
-        state = pb.getLinkState(self.hand, self.link_index['palm_camera'],
+        state = pb.getLinkState(self.link_body['palm_camera'], self.link_index['palm_camera'],
                                 computeForwardKinematics=True, physicsClientId=self.client)
         rot = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-        return np.array(state[4]), rot
+        return np.array(state[4]) + self._frame_offset, rot
 
     def aimed_camera_pose(self, fraction):
         """Return the palm camera's pose, turned towards the object while the hand is open.
@@ -645,6 +799,7 @@ class World:
         if eye is None:
             eye, rot = self.camera_pose()
         self._last_eye, self._last_rot = eye, rot
+        eye = np.array(eye) - self._frame_offset
         forward, up = rot[:, 0], rot[:, 2]
         view = pb.computeViewMatrix(tuple(eye), tuple(eye + forward), tuple(up))
         proj = pb.computeProjectionMatrixFOV(CAMERA_FOV * height / width if width > height
@@ -666,7 +821,5 @@ class World:
 
     def set_wall_distance(self, x, y=1.2):
         """Move the background walls to world x and -y."""
-        pb.resetBasePositionAndOrientation(self.wall, (x, 0, 1.0), (0, 0, 0, 1),
-                                           physicsClientId=self.client)
-        pb.resetBasePositionAndOrientation(self.side_wall, (0, -y, 1.0), (0, 0, 0, 1),
-                                           physicsClientId=self.client)
+        self._put_static(self.wall, (x, 0.0, 1.0))
+        self._put_static(self.side_wall, (0.0, -y, 1.0))

@@ -146,3 +146,119 @@ def test_the_stand_takes_a_width_and_refuses_nonsense():
         assert w.stand_width == 0.05 and own != 0.05
     finally:
         w.close()
+
+
+@pytest.mark.parametrize('base', ['fixed', 'split'])
+def test_the_hand_fixed_in_its_frame_moves_as_the_floating_one(base):
+    paths = {}
+    for name in ('floating', base):
+        w = World(base=name)
+        try:
+            paths[name + '_start'] = np.array(w.palm_pose()[0])
+            paths[name] = _lift_path(w)
+            if name == base:
+                with pytest.raises(ValueError, match='only translates'):
+                    w.move_hand(HAND_POSITION, orientation=(0.0, 0.0, 0.0, 1.0))
+                # pybullet's palm has not moved: the world did, by frame_offset.
+                assert np.allclose(np.array(w.palm_pose()[0]) - w.frame_offset,
+                                   paths[name + '_start'], atol=1e-9)
+        finally:
+            w.close()
+    assert np.allclose(paths[base + '_start'], paths['floating_start'], atol=1e-6)
+    assert paths[base][-1][2] - paths[base + '_start'][2] == pytest.approx(0.04, abs=2e-4)
+    assert np.abs(paths[base] - paths['floating']).max() < 3e-4
+
+
+@pytest.mark.parametrize('base', ['fixed', 'split'])
+def test_a_falling_object_falls_as_in_the_world_while_the_hand_moves(base):
+    # The hand's frame accelerates; the object must not feel it: its world path is the
+    # free fall's whatever the hand does (the gravity has the frame's acceleration off).
+    w = World(base=base)
+    try:
+        w.place_object('062_dice')
+        w.drop_stand()
+        # Bullet's velocity damping (0.04, on the velocity in the simulation's frame: here
+        # the hand's) aside, which moves this fall by 0.1 mm across and 2.7 mm down.
+        pb.changeDynamics(w.object, -1, linearDamping=0.0, angularDamping=0.0,
+                          physicsClientId=w.client)
+        start = np.array(w.object_position())
+        path = [start]
+        shake = np.array(HAND_POSITION)
+        for i in range(1, 61):
+            w.move_hand(shake + (0.02 * np.sin(i / 5.0), 0.01 * i / 60, 0.03 * i / 60))
+            w.step()
+            path.append(np.array(w.object_position()))
+        assert np.linalg.norm(np.array(w.frame_offset)) > 0.02
+        path = np.array(path)
+        assert np.abs(path[:, :2] - start[:2]).max() < 1e-6
+        # pybullet's semi-implicit Euler: z_k = z_0 - g dt^2 k (k + 1) / 2.
+        k = np.arange(len(path))
+        fall = 9.81 * w.timestep ** 2 * k * (k + 1) / 2
+        assert np.abs(path[:, 2] - (start[2] - fall)).max() < 1e-6
+    finally:
+        w.close()
+
+
+def test_an_object_left_on_its_stand_stays_there_when_the_hand_lifts():
+    # The stand moves by teleport on the split base (it stands where it is in the world
+    # less the hand's travel): the box must stay on it as it does for the floating hand
+    # (which the box settles against by 0.5 mm either way), and come back after a reset.
+    ends = {}
+    for base in ('floating', 'split'):
+        w = World(base=base)
+        try:
+            w.place_object('009_gelatin_box')
+            w.step(24)
+            start = np.array(w.object_position())
+            trial.lift_hand(w, np.array(w.hand_position), 0.05, 0.5)
+            w.step(48)
+            ends[base] = np.array(w.object_position())
+            assert np.linalg.norm(ends[base] - start) < 1e-3, base
+            assert w.palm_pose()[0][2] - HAND_POSITION[2] == pytest.approx(0.05, abs=1e-3)
+            w.reset_hand()
+            assert w.frame_offset == (0.0, 0.0, 0.0)
+            assert np.linalg.norm(np.array(w.object_position()) - start) < 1e-3, base
+        finally:
+            w.close()
+    assert np.linalg.norm(ends['split'] - ends['floating']) < 2e-4
+
+
+def test_the_split_hand_is_the_hand():
+    # The same links where the one-body hand has them, the same joints; closing on nothing
+    # (no contact: the fingers do not move one another with the palm fixed) ends alike.
+    worlds = {base: World(base=base) for base in ('fixed', 'split')}
+    try:
+        fixed, split = worlds['fixed'], worlds['split']
+        assert split.joint_names == fixed.joint_names
+        assert len(split.hand_bodies) == 6 and len(fixed.hand_bodies) == 1
+
+        def link_positions(w):
+            return {name: np.array(pb.getLinkState(w.link_body[name], i,
+                                                   computeForwardKinematics=True,
+                                                   physicsClientId=w.client)[4])
+                    for name, i in w.link_index.items() if i >= 0}
+        at_rest = link_positions(fixed)
+        assert set(link_positions(split)) >= set(at_rest)
+        for name, position in link_positions(split).items():
+            if name in at_rest:
+                assert np.allclose(position, at_rest[name], atol=1e-9), name
+        closed = {base: _close_on_nothing(w) for base, w in worlds.items()}
+        assert min(closed['fixed'].values()) > -0.1 and max(closed['fixed'].values()) > 1.0
+        for name, angle in closed['fixed'].items():
+            assert closed['split'][name] == pytest.approx(angle, abs=0.01), name
+    finally:
+        for w in worlds.values():
+            w.close()
+
+
+def test_the_split_urdfs_are_valid(tmp_path):
+    parts = hand_model.split_urdf(hand_model.generate_urdf())
+    assert list(parts) == ['palm', 'index', 'middle', 'ring', 'little', 'thumb']
+    for name, text in parts.items():
+        path = tmp_path / f'{name}.urdf'
+        path.write_text(text)
+        result = subprocess.run(['check_urdf', str(path)], capture_output=True, text=True,
+                                timeout=30)
+        assert result.returncode == 0, result.stderr
+        root = 'palm' if name == 'palm' else f'{name}_root'
+        assert f'root Link: {root} has 1 child(ren)' in result.stdout, result.stdout
