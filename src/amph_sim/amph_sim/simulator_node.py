@@ -138,6 +138,7 @@ class SimulatorNode(Node):
 
         self._start_wall = time.monotonic()
         self._start_sim = self.world.sim_time
+        self.offered_at = None
         self.create_timer(1.0 / 120.0, self._on_physics)
         self.create_timer(1.0 / state_hz, self._publish_states)
         if fps > 0:
@@ -201,6 +202,8 @@ class SimulatorNode(Node):
         if name not in OBJECT_NAMES:
             return False, f'unknown object {name!r}; valid: {", ".join(OBJECT_NAMES)}'
         self.trial.offer(self.world, name, seed, randomize=randomize)
+        #: The simulated time (s) at which the last object was offered (trial.offer's end).
+        self.offered_at = self.world.sim_time
         self._resync()
         self._publish_object()
         return True, f'placed {name}' + (f' (random pose, seed {seed})' if randomize else '')

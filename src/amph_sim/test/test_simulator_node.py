@@ -189,7 +189,7 @@ def test_place_offers_the_object_as_a_grasp_trial_does(ros):
         live, angles = trial._palm_relative(sim.world), sim.world.read_joints()
         if sim.world.sim_time == t:
             break
-    after = int(round((t - sim._start_sim) / sim.world.timestep))
+    after = int(round((t - sim.offered_at) / sim.world.timestep))
     assert after >= 0
     world = World()
     try:
