@@ -275,6 +275,41 @@ def test_adaptation_from_given_features_fits_the_same_layer(recipe):
               features=(embed_views(base, x_new[:3])[:, 0], embed_views(base, x_old)[:, 0]))
 
 
+@pytest.mark.parametrize('given', [True, False], ids=['features given', 'features computed'])
+def test_adaptation_loads_only_the_old_inputs_it_reads(given):
+    from amph_perception.vision.classifier import embed_views
+    base, x_old, y_old, x_new, y_new = _adapt_setup()
+    recipe = dataclasses.replace(adapt_recipe_for('cnn'), steps=100, max_replay=12,
+                                 recalibrate_max=16)
+    features = (embed_views(base, x_new)[:, 0], embed_views(base, x_old)[:, 0]) if given else None
+    asked = []
+
+    def loader(rows):
+        asked.append(rows.tolist())
+        return x_old[rows]
+    lazy = adapt(base, x_new, y_new, loader, y_old, dataclasses.replace(recipe),
+                 features=features)
+    full = adapt(base, x_new, y_new, x_old, y_old, dataclasses.replace(recipe),
+                 features=features)
+    assert torch.equal(_head(lazy), _head(full)) and lazy.temperature == full.temperature
+    # Of the 30 old examples: the 12 replayed ones (to embed them, unless their features
+    # are given), and the 16 - 10 of those that the recalibration reads, each once.
+    recalibration = asked[-1]
+    assert len(recalibration) == len(set(recalibration)) == 6
+    if given:
+        assert len(asked) == 1
+    else:
+        replayed = asked[0]
+        assert len(asked) == 2 and len(set(replayed)) == 12 and set(recalibration) <= set(replayed)
+    asked.clear()
+    adapt(base, x_new, y_new, loader, y_old, dataclasses.replace(recipe, recalibrate='off'),
+          features=features)
+    assert asked == ([] if given else [replayed])
+    with pytest.raises(ValueError, match='old inputs of 6 examples must have the shape'):
+        adapt(base, x_new, y_new, lambda rows: x_old[rows][:, :3], y_old, recipe,
+              features=(embed_views(base, x_new)[:, 0], embed_views(base, x_old)[:, 0]))
+
+
 def test_engine_embeds_each_stored_example_once_per_feature_layers(tmp_path, monkeypatch):
     from amph_perception.vision import retrain
     store = DatasetStore(tmp_path / 'data')

@@ -4,7 +4,6 @@ The engine owns the current model; a failed training leaves it untouched and rai
 RetrainError with a one-line reason.
 """
 
-import dataclasses
 from dataclasses import dataclass
 import hashlib
 import threading
@@ -14,16 +13,13 @@ from amph_common import GRASPS
 import numpy as np
 import torch
 
-from amph_perception.vision import classifier
-from amph_perception.vision.calibration import fit_temperature
 from amph_perception.vision.classifier import embed_views, posteriors_from_embeddings
 from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_to_bytes,
                                              preprocessing_of)
 from amph_perception.vision.preprocess import (channels_of, check_preprocessing, HEIGHT,
                                                preprocess, PREPROCESSING, WIDTH)
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.trainer import (adapt, adapt_recipe_for, augmented_views,
-                                            balanced_replay, metrics_of, recipe_for,
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, metrics_of, recipe_for,
                                             train_default, train_paper)
 
 #: Stored examples loaded and embedded at a time (embed_views' batch): the inputs of one
@@ -277,45 +273,19 @@ class RetrainEngine:
     def _refit(self, model, examples, y, feats, n_new, recipe, fresh):
         """Return trainer.adapt's model for the newest `n_new` of `examples`, from `feats`.
 
-        The same model as trainer.adapt(model, new inputs, new labels, old inputs, old
-        labels, recipe, features=...) gives, loading only the inputs it reads: the new
-        examples' and those of its recalibration. The replay of old examples
-        (recipe.max_replay) and the recalibration are done here, with the same draws of
-        adapt()'s generator; adapt() is given the replayed examples' embeddings and refits
-        the output layer. `fresh`: inputs loaded by this call (PNG -> input or None).
+        trainer.adapt is given the stored examples' embeddings and a loader of the old
+        examples' inputs, so it loads only those it reads: the new examples' and those of
+        its recalibration. `fresh`: inputs loaded by this call (PNG -> input or None).
         """
-        recipe.check()
         method = preprocessing_of(model)
         n_old = len(y) - n_new
-        y_new, y_old = y[n_old:], y[:n_old]
-        rng = np.random.default_rng(recipe.seed)
-        replay = (balanced_replay(y_old, recipe.max_replay, rng) if n_old > recipe.max_replay
-                  else np.arange(n_old))
         read = {}
         x_new = self._reload(examples[n_old:], method, fresh, read)
-        # adapt() reads old inputs only to recalibrate, which it is not asked to do here:
-        # it gets one zero input standing for every replayed one (no memory per example).
-        old_inputs = np.broadcast_to(np.zeros(x_new.shape[1:], np.float32),
-                                     (len(replay),) + x_new.shape[1:])
-        adapted = adapt(model, x_new, y_new, old_inputs, y_old[replay],
-                        dataclasses.replace(recipe, recalibrate='off'),
-                        features=(feats[n_old:, 0], feats[:n_old, 0][replay]))
-        if recipe.recalibrate == 'augmented':
-            # trainer.adapt's recalibration: one augmented view of each new example and of
-            # up to recalibrate_max - n_new replayed old ones spread over the grasps.
-            y_replay = y_old[replay]
-            pick = balanced_replay(y_replay, max(0, recipe.recalibrate_max - n_new), rng)
-            x_old = self._reload([examples[int(i)] for i in replay[pick]], method, fresh,
-                                 read)
-            views = augmented_views(np.concatenate([x_new, x_old]), 1, recipe.seed + 1)
-            # (classifier.embed_views: these views are not stored examples, _features is
-            # for those.)
-            seen = torch.as_tensor(classifier.embed_views(adapted, views))
-            with torch.no_grad():
-                logits = [adapted.head(seen[:, v]).numpy().astype(np.float64)
-                          for v in range(seen.shape[1])]
-            adapted.temperature = fit_temperature(logits,
-                                                  np.concatenate([y_new, y_replay[pick]]))
+
+        def old_inputs(rows):
+            return self._reload([examples[int(i)] for i in rows], method, fresh, read)
+        adapted = adapt(model, x_new, y[n_old:], old_inputs, y[:n_old], recipe,
+                        features=(feats[n_old:, 0], feats[:n_old, 0]))
         # What this call read, the recalibration's old examples first: the next call reads
         # most of them again (the same draws), and this call's new examples less often.
         order = sorted(read, key=lambda k: k[0] in fresh)

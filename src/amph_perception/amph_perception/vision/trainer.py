@@ -535,15 +535,34 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
     features: (new, old), the feature layers' output for new_inputs and old_inputs (as
     embed_inputs gives them, e.g. the first view of classifier.embed_views) to spare that
     pass; None computes them.
+    old_inputs: the old examples' inputs, or a callable that loads those of some of them
+    (an int64 array of indices into old_labels -> their inputs, in that order), called only
+    for the rows adapt reads, never for none: the replayed ones, to embed them, if features
+    is None, and those of the recalibration (recalibrate 'augmented').
     """
     recipe = recipe or AdaptRecipe()
     recipe.check()
     new_inputs = np.asarray(new_inputs, np.float32)
     new_labels = np.asarray(new_labels, np.int64)
-    old_inputs = np.asarray(old_inputs, np.float32).reshape((-1,) + new_inputs.shape[1:])
     old_labels = np.asarray(old_labels, np.int64)
     if len(new_labels) == 0:
         raise ValueError('no new examples to adapt from')
+    shape, n_old = new_inputs.shape[1:], len(old_labels)
+    old_array = (None if callable(old_inputs)
+                 else np.asarray(old_inputs, np.float32).reshape((-1,) + shape))
+
+    def old_rows(rows):
+        """Return the inputs of old examples `rows` (indices into old_labels; None: all)."""
+        if old_array is not None:
+            return old_array if rows is None else old_array[rows]
+        rows = np.arange(n_old) if rows is None else np.asarray(rows, np.int64)
+        if len(rows) == 0:
+            return np.zeros((0,) + shape, np.float32)
+        x = np.asarray(old_inputs(rows), np.float32)
+        if x.shape != (len(rows),) + shape:
+            raise ValueError(f'old inputs of {len(rows)} examples must have the shape '
+                             f'{(len(rows),) + shape}, not {x.shape}')
+        return x
     if features is not None:
         new_feats, old_feats = (torch.as_tensor(np.asarray(f, np.float32)) for f in features)
         if len(new_feats) != len(new_labels) or len(old_feats) != len(old_labels):
@@ -551,11 +570,12 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
                              f'examples, but {len(new_labels)} and {len(old_labels)} given')
     rng = np.random.default_rng(recipe.seed)
     torch.manual_seed(recipe.seed)
+    replayed = None  # the old examples refitted on (indices into old_labels; None: all)
     if len(old_labels) > recipe.max_replay:
-        keep = balanced_replay(old_labels, recipe.max_replay, rng)
-        old_inputs, old_labels = old_inputs[keep], old_labels[keep]
+        replayed = balanced_replay(old_labels, recipe.max_replay, rng)
+        old_labels = old_labels[replayed]
         if features is not None:
-            old_feats = old_feats[torch.as_tensor(keep)]
+            old_feats = old_feats[torch.as_tensor(replayed)]
     out = copy.deepcopy(model).eval()
     copies = int(recipe.new_copies)
     if copies:  # the new examples first, then their augmented copies, then the old ones
@@ -564,7 +584,7 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
         new_labels = np.tile(new_labels, copies + 1)
     n_new = len(new_labels)
     if features is None:
-        feats = embed_inputs(out, np.concatenate([new_inputs, old_inputs]))
+        feats = embed_inputs(out, np.concatenate([new_inputs, old_rows(replayed)]))
     else:  # only the augmented copies, if any, still go through the feature layers
         copied = [embed_inputs(out, new_inputs[len(new_feats):])] if copies else []
         feats = torch.cat([new_feats] + copied + [old_feats.reshape(-1, new_feats.shape[1])])
@@ -609,7 +629,8 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
     if recipe.recalibrate == 'augmented':
         n = len(new_labels) // (copies + 1)
         pick = balanced_replay(old_labels, max(0, recipe.recalibrate_max - n), rng)
-        both = np.concatenate([new_inputs[:n], old_inputs[pick]])
+        both = np.concatenate([new_inputs[:n],
+                               old_rows(pick if replayed is None else replayed[pick])])
         labels = np.concatenate([new_labels[:n], old_labels[pick]])
         views = augmented_views(both, 1, recipe.seed + 1)
         # The published views (the image and, if the model averages them, its mirror)
