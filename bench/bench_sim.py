@@ -320,6 +320,9 @@ def _settings():
         # one multibody on a fixed base, or split into the palm and a multibody per finger.
         'fixed_base': dict(base='fixed'),
         'split_hand': dict(base='split'),
+        # The hand's links in a collision group of their own (the hand half of
+        # lean_broadphase): trials independent of the ones before them in a World.
+        'hand_group': dict(hand_group=True),
         # The little finger's phalanges with twice a solid cylinder's inertia (instead of the
         # default 1.5x, hand_model.INERTIA_SCALE; the tips' mass on top either way).
         'little_inertia_2x': dict(inertia_scale={'little': 2.0}),
@@ -372,7 +375,7 @@ SETTINGS = ('default', 'previous_default', 'mug_vhacd', 'all_50_iterations', 're
             'hull_cylinders', 'explicit_hinge_friction', 'no_spinning_friction',
             'mount_base', 'little_inertia_2x', 'lean_broadphase', 'before_hinge_fix',
             'split_impulse', 'no_tip_mass', 'no_little_armature', 'index_moment_arms',
-            'no_cone_friction', 'fixed_base', 'split_hand')
+            'no_cone_friction', 'fixed_base', 'split_hand', 'hand_group')
 
 
 def rtf_section():

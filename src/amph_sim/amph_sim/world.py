@@ -79,6 +79,13 @@ HAND_COLLISION_GROUP = 4
 #: 40, no block better, and the fingers touched the stand 3-30 times less (mug routine,
 #: seeds 0-2; not understood): False.
 LEAN_BROADPHASE = False
+#: The hand's links in HAND_COLLISION_GROUP (the hand half of LEAN_BROADPHASE, with the
+#: infinite floor plane kept). Without it the hand's ~75 mutual pairs sit in Bullet's pair
+#: cache, whose order depends on what the hand did before: after a thumb rotation and a
+#: reset, an offer's joints 0.1 s later differ by up to 0.016 rad from a fresh World's; with
+#: it they are equal to the bit (test_world_base), so a trial does not depend on the trials
+#: before it in the same World.
+HAND_GROUP = False
 #: Bullet's split impulse (its default, on: a deep contact is pushed apart by a
 #: position-only correction, which adds no velocity). Bullet's multibody solver takes no
 #: such correction for a joint limit: a hinge more than 0.04 rad past its stop (a light
@@ -256,7 +263,8 @@ class World:
                  rolling_friction=ROLLING_FRICTION, contact_threshold=CONTACT_THRESHOLD,
                  implicit_cylinders=IMPLICIT_CYLINDERS, spinning_friction=None,
                  base=HAND_BASE, inertia_scale=None, lean_broadphase=LEAN_BROADPHASE,
-                 split_impulse=SPLIT_IMPULSE, tip_mass=None, cone_friction=CONE_FRICTION):
+                 split_impulse=SPLIT_IMPULSE, tip_mass=None, cone_friction=CONE_FRICTION,
+                 hand_group=HAND_GROUP):
         """Connect pybullet and build the scene.
 
         solver_iterations, solver_residual, hinge_friction, rolling_friction and
@@ -302,6 +310,8 @@ class World:
         tip_mass: the fingertips' mass (None: hand_model.TIP_MASS, the committed URDF's).
         cone_friction: Bullet's implicit friction cone (CONE_FRICTION) or, False, its
         pyramid approximation.
+        hand_group: the hand's links in HAND_COLLISION_GROUP, out of one another's
+        broadphase pairs (HAND_GROUP; always so with lean_broadphase or base 'split').
         The hand before this round: World(inertia_scale={}, tip_mass=False,
         split_impulse=True, hand_params=HandParams(arm_scale={})).
         """
@@ -450,7 +460,7 @@ class World:
             # pybullet's default group they made broadphase pairs (about 75, every step
             # checked and turned away in the narrow phase): a group of their own, masked
             # out of their own mask, keeps them out of the pair cache.
-            if lean_broadphase or base == 'split':
+            if lean_broadphase or base == 'split' or hand_group:
                 # (The split hand's parts would collide with one another otherwise.)
                 pb.setCollisionFilterGroupMask(body, i, HAND_COLLISION_GROUP,
                                                0xFFFF & ~HAND_COLLISION_GROUP,

@@ -262,3 +262,21 @@ def test_the_split_urdfs_are_valid(tmp_path):
         assert result.returncode == 0, result.stderr
         root = 'palm' if name == 'palm' else f'{name}_root'
         assert f'root Link: {root} has 1 child(ren)' in result.stdout, result.stdout
+
+
+def test_with_the_hand_in_its_own_group_a_thumb_rotation_leaves_no_trace():
+    # Bullet's pair cache keeps the hand's mutual pairs in an order that depends on what the
+    # hand did; out of the cache (hand_group), an offer after a thumb rotation and a reset
+    # is the same to the bit as in a fresh World.
+    def offered(rotate):
+        w = World(hand_group=True)
+        try:
+            if rotate:
+                w.set_setpoints({'thumb_rotation': 1.0, 'index_flex': 3.0})
+                w.step(480)
+            trial.offer(w, '009_gelatin_box', 7)
+            w.step(24)
+            return w.read_joints(), tuple(trial._palm_relative(w))
+        finally:
+            w.close()
+    assert offered(True) == offered(False)
