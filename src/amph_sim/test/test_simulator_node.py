@@ -200,11 +200,12 @@ def test_place_offers_the_object_as_a_grasp_trial_does(ros):
         world.close()
     assert math.dist(live, offline) < 0.003
     moved = {j: round(angles[j] - open_angles[j], 3) for j in angles}
-    # Not exactly 0: after the thumb's rotation, Bullet keeps state that reset_hand does not
-    # reach (every joint and link, the base and the tendon model are reset and equal), and
-    # the fingers touching the box differ by up to 0.05 rad 0.1 s later (offline too: a World
-    # that rotated its thumb to 1.0 rad before the offer, middle_dip 0.048; one that only
-    # stepped open, 0). The half-closed index stood at 0.4-0.8 rad.
+    # Not exactly 0: Bullet's broadphase keeps the hand's mutual pairs in an order that
+    # depends on what the hand did (test_world_base: with World(hand_group=True) a thumb
+    # rotation leaves no trace), so the fingers touching the box differ by up to 0.05 rad
+    # 0.1 s later (offline too: a World that rotated its thumb to 1.0 rad before the offer,
+    # middle_dip 0.048; one that only stepped open, 0). The half-closed index stood at
+    # 0.4-0.8 rad.
     assert max(abs(v) for v in moved.values()) < 0.1, moved
     assert call(probe.place, PlaceObject.Request(object_name='')).success
 
