@@ -110,9 +110,12 @@ def test_a_late_source_sends_what_is_due_in_one_message(harness, monkeypatch):
     harness.listener.create_subscription(EmgSamples, '/emg/raw', got.append, stream_qos())
     publish = EmgSourceNode._publish
 
+    stalled_at = []
+
     def stalling_publish(self, rows):
         publish(self, rows)
-        if self.sent == 100:
+        if self.sent >= 100 and not stalled_at:     # (a late wake may step over 100)
+            stalled_at.append(self.sent)
             time.sleep(0.4)                   # the thread's process stalled
     monkeypatch.setattr(EmgSourceNode, '_publish', stalling_publish)
     node = source_node(harness, source='synthetic', loop=False, script='rest:1.5')
@@ -124,9 +127,14 @@ def test_a_late_source_sends_what_is_due_in_one_message(harness, monkeypatch):
     assert all(abs(t - ns[0] - (m.sequence - got[0].sequence) * 5_000_000) <= 1
                for t, m in zip(ns, got))
     # after the stall the 80 samples due by then leave in one message (at most a second)
-    after = sizes[[m.sequence for m in got].index(100)]
+    stall = [m.sequence for m in got].index(stalled_at[0])
+    after = sizes[stall]
     assert 80 <= after <= 200 and after % 2 == 0
-    assert sizes.count(2) >= len(sizes) - 10                # 2-sample chunks on time
+    # 2-sample chunks on time; a busy machine wakes the pacing thread late now and then, and
+    # a late wake sends what is due by then (88 of 100 chunks were 2 samples with two other
+    # processes spinning), but no other wake is anywhere near the stall's
+    assert sorted(sizes)[len(sizes) // 2] == 2
+    assert max(sizes[:stall] + sizes[stall + 1:]) < 80
     assert node.source.finished
 
 
