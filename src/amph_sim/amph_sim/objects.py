@@ -50,8 +50,10 @@ OBJECTS = {spec.name: spec for spec in (
     ObjectSpec('019_pitcher_base', 'hook', 0.178, (0.15, 0.35, 0.85, 1.0), True,
                yaw=2.409, place=(0.024, -0.005, 0.108), anchor=(0.0546, 0.0979, 0.155),
                stand=0.12),
+    # Lateral: 9 mm lower than first tuned (y 0.062 stood the box 0.4 mm into the thumb's
+    # proximal phalanx, which pressed it onto its stand): 127 against 124 of 140 held.
     ObjectSpec('009_gelatin_box', 'lateral', 0.097, (0.90, 0.35, 0.62, 1.0), False,
-               place=(0.065, 0.062, 0.1), stand=0.012),
+               place=(0.065, 0.053, 0.1), stand=0.012),
     ObjectSpec('031_spoon', 'tripod', 0.030, (0.72, 0.72, 0.76, 1.0), True,
                yaw=0.35, place=(0.095, 0.028, 0.128), anchor=(-0.052, 0.002, 0.01),
                stand=0.012),
