@@ -17,6 +17,9 @@ from amph_common import GRASPS
 
 from amph_sim.objects import OBJECT_NAMES
 
+#: World's hand bases (amph_sim.world.HAND_BASES, kept here so --help needs no pybullet).
+BASES = ('floating', 'mount', 'fixed', 'split')
+
 
 def _parser():
     parser = argparse.ArgumentParser(prog='grasp_trial', description=__doc__.split('\n')[0])
@@ -28,6 +31,9 @@ def _parser():
                         "amph_control's config/postures.yaml)")
     parser.add_argument('--snapshot', default=None,
                         help='write a PNG of the hand holding the object (first trial)')
+    parser.add_argument('--base', default='floating', choices=BASES,
+                        help="how the simulated hand is held (default floating; 'split' "
+                        'steps about 1.4x faster and holds a little less, see the README)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     return parser
 
@@ -54,7 +60,7 @@ def main(argv=None):
         return 2
     from amph_sim.trial import run_trial
     from amph_sim.world import World
-    world = World()
+    world = World(base=args.base)
     snap = None
     if args.snapshot:
         from amph_sim.snapshot import save_snapshot
@@ -72,7 +78,8 @@ def main(argv=None):
     finally:
         world.close()
     held = sum(r['held'] for r in results)
-    summary = dict(object=args.object, grasp=grasp, trials=len(results), held=held,
+    summary = dict(object=args.object, grasp=grasp, base=args.base, trials=len(results),
+                   held=held,
                    success_rate=round(held / len(results), 3),
                    seconds=round(time.monotonic() - start, 2), results=results)
     if args.json:

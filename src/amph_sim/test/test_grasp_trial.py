@@ -40,6 +40,16 @@ def test_open_hand_drops_the_object(capsys, tmp_path):
     assert report['held'] == 0 and report['results'][0]['moved_m'] > 0.05
 
 
+def test_the_split_hand_holds_the_mug_too(capsys):
+    from amph_sim.world import HAND_BASES
+    assert grasp_trial_cli.BASES == HAND_BASES
+    code, out, _ = run(capsys, '--object', '025_mug', '--grasp', 'cylindrical', '--base',
+                       'split', '--json')
+    report = json.loads(out)
+    assert code == 0 and report['base'] == 'split' and report['held'] == 1
+    assert report['results'][0]['height_m'] > 0.1        # it went up with the hand
+
+
 def test_bad_input_exits_2_with_one_line(capsys):
     for argv in (('--object', 'teapot', '--grasp', 'pinch'),
                  ('--object', '062_dice', '--grasp', 'fist'),
