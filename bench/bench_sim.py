@@ -443,7 +443,7 @@ def rtf_compare(names, repeats=5, seconds=10.0, seeded=False):
 
 
 def settings_grasps(names, trials, first_seed=0, only=None):
-    """Grasp trials of every paper pair under each named setting (fresh world per object).
+    """Grasp trials of every paper pair under each named setting (a World per trial).
 
     Seeds first_seed .. first_seed + trials - 1; only: a list of object names (default all).
     """
@@ -456,13 +456,14 @@ def settings_grasps(names, trials, first_seed=0, only=None):
         for obj, spec in OBJECTS.items():
             if only and obj not in only:
                 continue
-            world = _world(**settings[name])
-            try:
-                with _decomposition(world.vhacd_mug):
-                    held[obj] = sum(run_trial(world, obj, spec.grasp, seed, table)['held']
-                                    for seed in range(first_seed, first_seed + trials))
-            finally:
-                world.close()
+            held[obj] = 0
+            for seed in range(first_seed, first_seed + trials):
+                world = _world(**settings[name])
+                try:
+                    with _decomposition(world.vhacd_mug):
+                        held[obj] += run_trial(world, obj, spec.grasp, seed, table)['held']
+                finally:
+                    world.close()
         out[name] = held
         print(f'  grasps with {name}: ' + ', '.join(f'{o} {h}/{trials}'
                                                     for o, h in held.items()), flush=True)
@@ -488,7 +489,11 @@ def camera_fps(sizes=((80, 60), (320, 240)), frames=60):
 
 
 def grasp_success(trials, out_dir):
-    """Run `trials` trials of each paper pair; return rows and write the snapshots."""
+    """Run `trials` trials of each paper pair; return rows and write the snapshots.
+
+    Each trial in a World of its own, as grasp_trial runs them (a trial's outcome is its
+    seed's).
+    """
     import cv2
 
     from amph_control.postures import load_postures
@@ -497,32 +502,33 @@ def grasp_success(trials, out_dir):
     from amph_sim.trial import run_trial
     from amph_sim.world import World
     table = load_postures()
-    world = World()
     rows = []
-    try:
-        for name, spec in OBJECTS.items():
-            start = time.perf_counter()
-            path = os.path.join(out_dir, f'grasp_{name}.png')
-            results = []
-            saved = False
-            for seed in range(trials):
-                # Picture the first trial that holds (else the last one).
-                shot = {}
-                keep = None if saved else (lambda w, s=shot: s.update(image=external_view(
-                    w, 320, 240)))
-                results.append(run_trial(world, name, spec.grasp, seed, table, snapshot=keep))
-                if shot and (results[-1]['held'] or seed == trials - 1):
-                    cv2.imwrite(path, shot['image'][:, :, ::-1])
-                    saved = True
-            held = sum(r['held'] for r in results)
-            rows.append(dict(object=name, grasp=spec.grasp, trials=trials, held=held,
-                             success=held / trials,
-                             median_moved_cm=round(100 * sorted(
-                                 r['moved_m'] for r in results)[trials // 2], 2),
-                             seconds=round(time.perf_counter() - start, 1), snapshot=path))
-            print(f'  {name:18s} {spec.grasp:12s} held {held:2d}/{trials}', flush=True)
-    finally:
-        world.close()
+    for name, spec in OBJECTS.items():
+        start = time.perf_counter()
+        path = os.path.join(out_dir, f'grasp_{name}.png')
+        results = []
+        saved = False
+        for seed in range(trials):
+            # Picture the first trial that holds (else the last one).
+            shot = {}
+            keep = None if saved else (lambda w, s=shot: s.update(image=external_view(
+                w, 320, 240)))
+            world = World()
+            try:
+                results.append(run_trial(world, name, spec.grasp, seed, table,
+                                         snapshot=keep))
+            finally:
+                world.close()
+            if shot and (results[-1]['held'] or seed == trials - 1):
+                cv2.imwrite(path, shot['image'][:, :, ::-1])
+                saved = True
+        held = sum(r['held'] for r in results)
+        rows.append(dict(object=name, grasp=spec.grasp, trials=trials, held=held,
+                         success=held / trials,
+                         median_moved_cm=round(100 * sorted(
+                             r['moved_m'] for r in results)[trials // 2], 2),
+                         seconds=round(time.perf_counter() - start, 1), snapshot=path))
+        print(f'  {name:18s} {spec.grasp:12s} held {held:2d}/{trials}', flush=True)
     return rows
 
 

@@ -5,7 +5,10 @@
 Each trial places the object at a randomised pose within reach (seeded by --seed + trial
 number), executes the grasp's posture from amph_control's table, lifts and shakes. A
 handle (the pitcher's) is offered round the straight fingers, as after a wearer slid them
-through it for a hook (amph_sim.trial.offer_through_handle).
+through it for a hook (amph_sim.trial.offer_through_handle). Each trial runs in a World of
+its own, so a trial's outcome is its seed's: `--seed 7 --trials 1` repeats the eighth trial
+of `--seed 0 --trials 20` (in one World, Bullet's broadphase carries what the trials before
+did into the next).
 """
 
 import argparse
@@ -60,23 +63,23 @@ def main(argv=None):
         return 2
     from amph_sim.trial import run_trial
     from amph_sim.world import World
-    world = World(base=args.base)
     snap = None
     if args.snapshot:
         from amph_sim.snapshot import save_snapshot
         snap = (lambda w: save_snapshot(w, args.snapshot))
     start = time.monotonic()
     results = []
-    try:
-        for k in range(args.trials):
+    for k in range(args.trials):
+        world = World(base=args.base)
+        try:
             results.append(run_trial(world, args.object, grasp, args.seed + k, table,
                                      snapshot=snap if k == 0 else None))
-            if not args.json:
-                r = results[-1]
-                print(f'trial {k + 1}: {"held" if r["held"] else "dropped"} '
-                      f'(moved {100 * r["moved_m"]:.1f} cm)')
-    finally:
-        world.close()
+        finally:
+            world.close()
+        if not args.json:
+            r = results[-1]
+            print(f'trial {k + 1}: {"held" if r["held"] else "dropped"} '
+                  f'(moved {100 * r["moved_m"]:.1f} cm)')
     held = sum(r['held'] for r in results)
     summary = dict(object=args.object, grasp=grasp, base=args.base, trials=len(results),
                    held=held,

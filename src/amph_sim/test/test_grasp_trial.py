@@ -50,6 +50,16 @@ def test_the_split_hand_holds_the_mug_too(capsys):
     assert report['results'][0]['height_m'] > 0.1        # it went up with the hand
 
 
+def test_a_trial_is_its_seeds_whatever_ran_before(capsys):
+    _, out, _ = run(capsys, '--object', '062_dice', '--grasp', 'pinch', '--seed', '4',
+                    '--trials', '3', '--json')
+    three = json.loads(out)['results']
+    _, out, _ = run(capsys, '--object', '062_dice', '--grasp', 'pinch', '--seed', '6',
+                    '--json')
+    assert json.loads(out)['results'][0] == dict(three[2])
+    assert [r['seed'] for r in three] == [4, 5, 6]
+
+
 def test_bad_input_exits_2_with_one_line(capsys):
     for argv in (('--object', 'teapot', '--grasp', 'pinch'),
                  ('--object', '062_dice', '--grasp', 'fist'),
