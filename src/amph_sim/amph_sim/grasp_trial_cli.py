@@ -20,9 +20,6 @@ from amph_common import GRASPS
 
 from amph_sim.objects import OBJECT_NAMES
 
-#: World's hand bases (amph_sim.world.HAND_BASES, kept here so --help needs no pybullet).
-BASES = ('floating', 'mount', 'fixed', 'split')
-
 
 def _parser():
     parser = argparse.ArgumentParser(prog='grasp_trial', description=__doc__.split('\n')[0])
@@ -34,9 +31,10 @@ def _parser():
                         "amph_control's config/postures.yaml)")
     parser.add_argument('--snapshot', default=None,
                         help='write a PNG of the hand holding the object (first trial)')
-    parser.add_argument('--base', default='floating', choices=BASES,
-                        help="how the simulated hand is held (default floating; 'split' "
-                        'steps about 1.4x faster and holds a little less, see the README)')
+    parser.add_argument('--base', default='floating',
+                        help="how the simulated hand is held: floating (default), mount, "
+                        "fixed or split ('split' steps about 1.4x faster and holds a little "
+                        'less, see the README)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     return parser
 
@@ -52,6 +50,10 @@ def main(argv=None):
         error = f'unknown grasp {args.grasp!r}; valid: {", ".join(GRASPS)}'
     elif not 1 <= args.trials <= 10000:
         error = f'--trials must be 1..10000, got {args.trials}'
+    if error is None:
+        from amph_sim.world import HAND_BASES
+        if args.base not in HAND_BASES:
+            error = f'unknown base {args.base!r}; valid: {", ".join(HAND_BASES)}'
     if error is None:
         from amph_control.postures import load_postures, PostureError
         try:

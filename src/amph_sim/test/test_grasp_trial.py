@@ -41,8 +41,6 @@ def test_open_hand_drops_the_object(capsys, tmp_path):
 
 
 def test_the_split_hand_holds_the_mug_too(capsys):
-    from amph_sim.world import HAND_BASES
-    assert grasp_trial_cli.BASES == HAND_BASES
     code, out, _ = run(capsys, '--object', '025_mug', '--grasp', 'cylindrical', '--base',
                        'split', '--json')
     report = json.loads(out)
@@ -63,7 +61,8 @@ def test_a_trial_is_its_seeds_whatever_ran_before(capsys):
 def test_bad_input_exits_2_with_one_line(capsys):
     for argv in (('--object', 'teapot', '--grasp', 'pinch'),
                  ('--object', '062_dice', '--grasp', 'fist'),
-                 ('--object', '062_dice', '--grasp', 'pinch', '--trials', '0')):
+                 ('--object', '062_dice', '--grasp', 'pinch', '--trials', '0'),
+                 ('--object', '062_dice', '--grasp', 'pinch', '--base', 'wall')):
         code, _, err = run(capsys, *argv)
         assert code == 2 and len(err.strip().splitlines()) == 1
 
