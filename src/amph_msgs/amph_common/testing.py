@@ -72,13 +72,21 @@ def wait_until(condition, timeout, period=0.01):
 class SpunNodes:
     """Spin each node of one rclpy context on its own executor thread, for multi-node tests.
 
-    close() stops the executors, joins the threads, destroys the nodes and shuts the context
-    down, so a test leaves no rclpy state behind.
+    close() stops the spinning, joins the threads, then shuts the executors down, destroys the
+    nodes and shuts the context down, so a test leaves no rclpy state behind. (Shutting an
+    executor down while its thread was inside spin_once raced: the thread's task handler
+    triggered a guard condition the shutdown had just destroyed, an InvalidHandle in the
+    thread at teardown.)
     """
 
+    #: How long one spin_once waits for work (s): the most close() waits for a thread.
+    SPIN_PERIOD = 0.05
+
     def __init__(self, context, nodes=()):
+        import threading
         self.context = context
         self.nodes, self.executors, self.threads = [], [], []
+        self._stop = threading.Event()
         for node in nodes:
             self.add(node)
 
@@ -88,19 +96,24 @@ class SpunNodes:
         from rclpy.executors import SingleThreadedExecutor
         executor = executor or SingleThreadedExecutor(context=self.context)
         executor.add_node(node)
-        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread = threading.Thread(target=self._spin, args=(executor,), daemon=True)
         thread.start()
         self.nodes.append(node)
         self.executors.append(executor)
         self.threads.append(thread)
         return node
 
+    def _spin(self, executor):
+        while not self._stop.is_set() and self.context.ok():
+            executor.spin_once(timeout_sec=self.SPIN_PERIOD)
+
     def close(self):
         import rclpy
-        for executor in self.executors:
-            executor.shutdown()
+        self._stop.set()
         for thread in self.threads:
             thread.join(timeout=5)
+        for executor in self.executors:
+            executor.shutdown()
         for node in self.nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
