@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.context import Context
+from amph_common.spinning import ExecutorThread
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -69,13 +70,12 @@ def system():
     executor = MultiThreadedExecutor(num_threads=3, context=context)
     for node in (nlu, speech, probe):
         executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
+    spinner = ExecutorThread(executor).start()
     assert wait_for(lambda: probe.text_pub.get_subscription_count() >= 1
                     and probe.count('result') == 0
                     and nlu.count_subscribers('/hand/command') >= 1)
     yield probe
-    executor.shutdown()
+    spinner.stop()
     for node in (nlu, speech, probe):
         node.destroy_node()
     rclpy.shutdown(context=context)

@@ -13,15 +13,15 @@ call_async are safe to use from another thread than the one spinning).
 
 import os
 import sys
-import threading
 import time
 
 from amph_common import ACTIONS
+from amph_common.spinning import ExecutorThread
 from amph_msgs.msg import (GraspLabel, GraspModel, GraspPrediction, HandCommand, HandStatus,
                            Understanding)
 from amph_msgs.srv import Retrain
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
@@ -153,8 +153,7 @@ class OperatorGui:
         self.window = window or OperatorWindow()
         self._frame_time = None
         self._model_shown = False
-        self._executor = None
-        self._thread = None
+        self._spinner = None
 
         w, b = self.window, self.bridge
         w.graspPressed.connect(self.on_grasp)
@@ -178,23 +177,15 @@ class OperatorGui:
 
     def start(self):
         """Spin the node in a background thread."""
-        self._executor = SingleThreadedExecutor(context=self.node.context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name='gui-ros', daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        try:
-            self._executor.spin()
-        except (ExternalShutdownException, rclpy.executors.ShutdownException):
-            pass
+        executor = SingleThreadedExecutor(context=self.node.context)
+        executor.add_node(self.node)
+        self._spinner = ExecutorThread(executor, name='gui-ros').start()
 
     def shutdown(self):
         """Stop the timer and the spinning thread, destroy the node."""
         self.timer.stop()
-        if self._executor is not None:
-            self._executor.shutdown(timeout_sec=2.0)
-            self._thread.join(timeout=2.0)
+        if self._spinner is not None:
+            self._spinner.stop(timeout=2.0)
         self.node.destroy_node()
 
     # ---- the wearer's inputs (Qt thread) -----------------------------------------------

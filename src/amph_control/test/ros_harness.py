@@ -3,6 +3,7 @@
 import threading
 import time
 
+from amph_common.spinning import ExecutorThread
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -17,18 +18,7 @@ class Harness:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self.lock = threading.Lock()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._running = True
-        self._thread.start()
-
-    def _spin(self):
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # shutting down
-                if not self._running:
-                    return
-                raise
+        self._spinner = ExecutorThread(self.executor).start()
 
     def add(self, node):
         """Add a node to the executor and return it."""
@@ -47,10 +37,7 @@ class Harness:
 
     def close(self):
         """Stop spinning, destroy the nodes and shut the context down."""
-        self._running = False
-        self._thread.join(timeout=5.0)
+        self._spinner.stop()
         for node in self.nodes:
-            self.executor.remove_node(node)
             node.destroy_node()
-        self.executor.shutdown()
         rclpy.shutdown(context=self.context)

@@ -12,6 +12,7 @@ import time
 os.environ['QT_QPA_PLATFORM'] = 'offscreen'   # before pytest-qt creates the QApplication
 
 from amph_common import GRASPS  # noqa: E402
+from amph_common.spinning import ExecutorThread  # noqa: E402
 from amph_control.gui_node import OperatorGui  # noqa: E402
 from amph_msgs.msg import (GraspLabel, GraspModel, GraspPrediction, HandCommand,  # noqa: E402
                            HandStatus, Understanding)
@@ -92,12 +93,10 @@ class Spinner:
     def __init__(self, node):
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.thread = ExecutorThread(self.executor).start()
 
     def stop(self):
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=2.0)
+        self.thread.stop(timeout=2.0)
 
 
 @pytest.fixture(scope='module')

@@ -1,10 +1,10 @@
 """The speech node publishes no command whose deciding word is unsure, and logs why."""
 
-import threading
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.context import Context
+from amph_common.spinning import ExecutorThread
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -193,8 +193,7 @@ def test_an_unsure_command_gives_no_speech_text_and_a_logged_reason(tmp_path):
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe)
         executor.add_node(node)  # its timer decodes both files, in order
-        thread = threading.Thread(target=executor.spin, daemon=True)
-        thread.start()
+        spinner = ExecutorThread(executor).start()
         assert wait_until(lambda: node.done, 30.0)
         # the second file's command arrives; the first (published before it) never did
         assert wait_until(lambda: len(got) >= 1, 30.0), log.lines
@@ -202,7 +201,7 @@ def test_an_unsure_command_gives_no_speech_text_and_a_logged_reason(tmp_path):
         unsure_lines = [t for level, t in log.lines if 'low confidence' in t]
         assert len(unsure_lines) == 1 and "'open'" in unsure_lines[0], log.lines
         assert ('info', unsure_lines[0]) in log.lines
-        executor.shutdown()
+        spinner.stop()
         probe.destroy_node()
         node.destroy_node()
     finally:

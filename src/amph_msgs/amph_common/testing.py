@@ -72,48 +72,32 @@ def wait_until(condition, timeout, period=0.01):
 class SpunNodes:
     """Spin each node of one rclpy context on its own executor thread, for multi-node tests.
 
-    close() stops the spinning, joins the threads, then shuts the executors down, destroys the
-    nodes and shuts the context down, so a test leaves no rclpy state behind. (Shutting an
-    executor down while its thread was inside spin_once raced: the thread's task handler
-    triggered a guard condition the shutdown had just destroyed, an InvalidHandle in the
-    thread at teardown.)
+    close() stops each thread (spinning.ExecutorThread: the loop ends, callbacks in flight
+    finish, then the executor shuts down), destroys the nodes and shuts the context down, so
+    a test leaves no rclpy state behind.
     """
 
-    #: How long one spin_once waits for work (s): the most close() waits for a thread.
-    SPIN_PERIOD = 0.05
-
     def __init__(self, context, nodes=()):
-        import threading
         self.context = context
         self.nodes, self.executors, self.threads = [], [], []
-        self._stop = threading.Event()
         for node in nodes:
             self.add(node)
 
     def add(self, node, executor=None):
         """Spin `node` on `executor` (default: a new SingleThreadedExecutor) in a thread."""
-        import threading
         from rclpy.executors import SingleThreadedExecutor
+        from amph_common.spinning import ExecutorThread
         executor = executor or SingleThreadedExecutor(context=self.context)
         executor.add_node(node)
-        thread = threading.Thread(target=self._spin, args=(executor,), daemon=True)
-        thread.start()
         self.nodes.append(node)
         self.executors.append(executor)
-        self.threads.append(thread)
+        self.threads.append(ExecutorThread(executor, name=f'spin-{node.get_name()}').start())
         return node
-
-    def _spin(self, executor):
-        while not self._stop.is_set() and self.context.ok():
-            executor.spin_once(timeout_sec=self.SPIN_PERIOD)
 
     def close(self):
         import rclpy
-        self._stop.set()
         for thread in self.threads:
-            thread.join(timeout=5)
-        for executor in self.executors:
-            executor.shutdown()
+            thread.stop()
         for node in self.nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -1,12 +1,12 @@
 """Real rclpy nodes: replayed EMG -> gesture node -> /emg/gesture and /hand/command."""
 
-import threading
 import time
 
 from amph_msgs.msg import EmgSamples, Gesture, HandCommand
 from amph_msgs.srv import Calibrate
 import pytest
 import rclpy
+from amph_common.spinning import ExecutorThread
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -43,8 +43,7 @@ class Harness:
                                                   qos_profile_sensor_data)
         self.nodes = [self.listener]
         self.executor.add_node(self.listener)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.thread = ExecutorThread(self.executor).start()
 
     def add(self, node):
         self.nodes.append(node)
@@ -52,11 +51,10 @@ class Harness:
         return node
 
     def close(self):
-        self.executor.shutdown()
+        self.thread.stop()
         for node in self.nodes:
             node.destroy_node()
         rclpy.shutdown(context=self.ctx)
-        self.thread.join(timeout=5)
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ from amph_msgs.srv import Retrain
 import numpy as np
 import pytest
 import rclpy
+from amph_common.spinning import ExecutorThread
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -41,15 +42,13 @@ def ros():
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=DOMAIN_ID)
     executor = MultiThreadedExecutor(num_threads=4, context=ctx)
-    thread = threading.Thread(target=executor.spin, daemon=True)
     helper = rclpy.create_node('vision_test_helper', context=ctx)
     executor.add_node(helper)
-    thread.start()
+    spinner = ExecutorThread(executor).start()
     yield ctx, executor, helper
-    executor.shutdown()
+    spinner.stop()
     helper.destroy_node()
     rclpy.shutdown(context=ctx)
-    thread.join(timeout=5)
 
 
 def wait_for(cond, timeout=30.0):

@@ -217,6 +217,7 @@ class Driver:
 
     def __init__(self, data_dir):
         import rclpy
+        from amph_common.spinning import ExecutorThread
         from rclpy.executors import MultiThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
@@ -269,8 +270,7 @@ class Driver:
         self.retrain_client = self.node.create_client(Retrain, '/trainer/retrain')
         self.executor = MultiThreadedExecutor(num_threads=2)
         self.executor.add_node(self.node)
-        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
-        self.spinner.start()
+        self.spinner = ExecutorThread(self.executor, name='demo-driver').start()
         self.emg = EmgPlayer(self._publish_emg, data_dir)
         self.emg.start()
 
@@ -366,7 +366,7 @@ class Driver:
 
     def close(self):
         self.emg.stop()
-        self.executor.shutdown(timeout_sec=1.0)
+        self.spinner.stop()
         self.node.destroy_node()
         self.rclpy.try_shutdown()
 

@@ -1,7 +1,6 @@
 """The simulator node in one process: setpoints, states, camera, services, STOP, disable."""
 
 import math
-import threading
 import time
 
 from amph_msgs.msg import HandCommand, HandStatus
@@ -9,6 +8,7 @@ from amph_msgs.srv import PlaceObject
 import pytest
 import rclpy
 from rclpy.context import Context
+from amph_common.spinning import ExecutorThread
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -69,17 +69,9 @@ def ros():
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(sim)
     executor.add_node(probe)
-    running = [True]
-
-    def spin():
-        while running[0]:
-            executor.spin_once(timeout_sec=0.02)
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
+    spinner = ExecutorThread(executor).start()
     yield sim, probe
-    running[0] = False
-    thread.join(5)
-    executor.shutdown()
+    spinner.stop()
     sim.destroy_node()
     probe.destroy_node()
     rclpy.shutdown(context=context)
