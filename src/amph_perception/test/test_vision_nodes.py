@@ -32,15 +32,15 @@ from amph_perception.vision.ros_convert import rgb_to_msg, stamp_ns
 torch.set_num_threads(1)
 
 
-# A DDS domain of its own: colleagues' nodes and tests on this machine (domain 0) must not
-# feed these nodes frames, models or labels.
-DOMAIN_ID = 120 + os.getpid() % 100
+# The ROS domain is this process's own (conftest.py: isolate_ros_domain, a domain id that
+# domain_coordinator reserved): other nodes and tests on this machine must not feed these
+# nodes frames, models or labels.
 
 
 @pytest.fixture(scope='module')
 def ros():
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    rclpy.init(context=ctx)
     executor = MultiThreadedExecutor(num_threads=4, context=ctx)
     helper = rclpy.create_node('vision_test_helper', context=ctx)
     executor.add_node(helper)
