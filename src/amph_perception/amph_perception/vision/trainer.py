@@ -169,6 +169,24 @@ PAPER_RECIPE = Recipe('paper_mlp', epochs=40, batch_size=32, lr=1e-3, weight_dec
 #: learns the new object far slower; not measured with anchor 0.
 CNN_ADAPT_ANCHOR = 0.0
 CNN_ADAPT_STEPS = 800
+# With the backbone pretrained on 20 000 shape renders (pretrain_shapes.py --images 20000,
+# 30 epochs; full retrain 12 / 18 wrong of 840 against 22 / 26 with the shipped one) no
+# recipe measured on the 4 validation folds (22 Dec, seeds 0 / 1, load 1-7; out/h/grid.py:
+# bench_vision --validate's folds and seeds, each six-object model trained once) learnt the
+# banana as fast without forgetting: wrong of 840 at the end / banana wrong after 20 of
+# 120, against 24 / 31 and 6 / 8 for the shipped backbone and recipe in the same session:
+# this recipe 34 / 21 and 17 / 14; new_weight 2, 3, 4, 8: 32 / 22 and 15 / 11, 32 / 21 and
+# 14 / 10, 32 / 21 and 13 / 10, 38 / 25 and 11 / 9; 4 augmented copies 42 / 20 and 13 / 7
+# (with new_weight 3: 47 / 28 and 8 / 6); the first call only with new_weight 3 or 4
+# 35 / 20 and 14-13 / 10, or 1600 steps 34 / 23 and 16 / 11, or distill 0.5 34 / 21 and
+# 17 / 14; 1600 or 400 steps 31 / 21 and 16 / 11, 36 / 21 and 20 / 14; lr 0.03 39 / 19 and
+# 16 / 14; distill 0.5 on the old examples of the new grasp only 37 / 28 and 16 / 13; the
+# mirrored view of each new example as a second point 34 / 22 and 14 / 11; an L2 pull
+# towards zero 1e-4 35 / 23 and 20 / 12; the layer refitted on standardised features 36 /
+# 26 and 19 / 10. Whatever made the banana faster took dice views (banana views were taken
+# for pinch and lateral). The 20 000 renders for 15 epochs (shape classes 24.4 %): 22 / 37
+# and 6 / 10, full retrain 21 / 22. The shipped backbone and this recipe stay.
+
 #: The freely refitted layer's logits grow while the temperature fitted at training time
 #: stays, so the CNN refits it after adapting, on augmented views of up to 250 of the
 #: adaptation examples (the 20 new, the rest replayed old ones). On the 4 validation folds
