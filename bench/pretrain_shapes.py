@@ -79,7 +79,7 @@ def main(argv=None):
     from amph_sim.dataset import shape_classes
     from amph_perception.vision.preprocess import PREPROCESSING, preprocess_batch
     from amph_perception.vision.classifier import posteriors_of
-    from amph_perception.vision.model_io import write_atomic
+    from amph_perception.vision.files import write_atomic
     from amph_perception.vision.pretrain import backbone_bytes, pretrain, sha256_of
     torch.set_num_threads(args.threads)
     info = {'machine': machine(), 'seed': args.seed, 'images': args.images,

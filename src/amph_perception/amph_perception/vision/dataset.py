@@ -14,9 +14,8 @@ import time
 
 from amph_common import GRASPS
 
+from amph_perception.vision.files import TMP_PREFIX, unlink_quiet, write_new
 from amph_perception.vision.preprocess import check_rgb, encode_png, load_image
-
-TMP_PREFIX = '.tmp-'
 
 
 @dataclass
@@ -100,14 +99,14 @@ class DatasetStore:
                 raise ValueError(f'example {grasp}/{example_id} exists: not overwriting')
             # Sidecar first: a PNG without its sidecar never appears; an orphan sidecar is
             # ignored by readers (examples are the PNGs).
-            _write_new(json_path, json.dumps(meta, sort_keys=True, default=str).encode())
+            write_new(json_path, json.dumps(meta, sort_keys=True, default=str).encode())
             try:
-                _write_new(png_path, png)
+                write_new(png_path, png)
             except BaseException:
                 # Interrupted (e.g. SIGINT) after the PNG was linked in place, the example is
                 # complete: keep its sidecar, or a restart would store it again without one.
                 if not os.path.exists(png_path):
-                    _unlink_quiet(json_path)
+                    unlink_quiet(json_path)
                 raise
         return Example(example_id, grasp, png_path, meta)
 
@@ -122,40 +121,6 @@ class DatasetStore:
     def __len__(self):
         """Return the number of stored examples."""
         return len(self.examples())
-
-
-def _write_new(path, data):
-    """Create `path` with `data` atomically; never replaces an existing file."""
-    folder = os.path.dirname(path)
-    tmp = os.path.join(folder, f'{TMP_PREFIX}{os.getpid()}-{threading.get_ident()}-'
-                               f'{os.path.basename(path)}')
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-    try:
-        with os.fdopen(fd, 'wb') as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.link(tmp, path)  # fails if path exists: no overwrite
-    finally:
-        _unlink_quiet(tmp)
-    _fsync_dir(folder)
-
-
-def _unlink_quiet(path):
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
-
-
-def _fsync_dir(folder):
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def list_examples(root):

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 import json
 import math
 import os
-import tempfile
 
 from amph_common import GRASPS
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
+from amph_perception.vision.files import write_atomic  # noqa: F401 (also its public name here)
 from amph_perception.vision.models import ARCHITECTURES, build_model, cnn_tap_first
 from amph_perception.vision.preprocess import (CENTRE_PREPROCESSING, channels_of,
                                                check_preprocessing, EXPOSURE_PREPROCESSING,
@@ -188,38 +188,6 @@ def model_from_bytes(data):
     model.preprocessing = preprocessing
     return model, ModelInfo(arch, meta.get('version', ''), class_names, metrics, temperature,
                             'temperature' in meta, preprocessing)
-
-
-def write_atomic(path, data):
-    """Write bytes to `path` atomically (temporary file in the same folder, fsync, rename)."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix='.tmp-', dir=folder)
-    try:
-        with os.fdopen(fd, 'wb') as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(folder)
-
-
-def _fsync_dir(folder):
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def save_model_file(path, model, info):

@@ -3,7 +3,7 @@
 import os
 import re
 
-from amph_perception.vision.model_io import write_atomic
+from amph_perception.vision.files import write_atomic
 
 _NAME = re.compile(r'^v(\d{4,})-([a-z]+)\.safetensors$')
 
