@@ -17,6 +17,7 @@ import time
 from amph_control.hand_controller_node import HandControllerNode
 from amph_language.nlu_node import NluNode
 from amph_msgs.msg import GraspPrediction, HandStatus
+from amph_common.testing import wait_until
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -72,12 +73,7 @@ class Watcher(Node):
 
 
 def wait_for(condition, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+    return wait_until(condition, timeout, period=0.01)
 
 
 def test_readme_lines_drive_a_live_controller():

@@ -7,6 +7,8 @@ speech node -> /speech/text -> NLU node -> command.
 import threading
 import time
 
+from amph_common.spinning import ExecutorThread
+from amph_common.testing import wait_until
 from amph_language.nlu_node import NluNode
 from amph_language.speech_node import SpeechNode
 from amph_language.synth import synthesise
@@ -15,7 +17,6 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.context import Context
-from amph_common.spinning import ExecutorThread
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -51,12 +52,7 @@ class Probe(Node):
 
 
 def wait_for(condition, timeout=15.0):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+    return wait_until(condition, timeout, period=0.01)
 
 
 @pytest.fixture(scope='module')

@@ -6,9 +6,9 @@ Also checks that the named constants agree with amph_common's vocabulary.
 import array
 import math
 import threading
-import time
 
 from amph_common import ACTIONS, GESTURES, GRASPS
+from amph_common.testing import wait_until
 from amph_msgs.msg import (EmgSamples, Gesture, GraspExample, GraspLabel, GraspModel,
                            GraspPrediction, HandCommand, HandStatus, Understanding)
 from amph_msgs.srv import Calibrate, PlaceObject, Retrain
@@ -99,10 +99,7 @@ def ros():
 
 
 def wait_for(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not predicate() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    return predicate()
+    return wait_until(predicate, timeout, period=0.02)
 
 
 def test_samples_set_every_field():

@@ -1,10 +1,10 @@
 """The speech node publishes no command whose deciding word is unsure, and logs why."""
 
-
+from amph_common.spinning import ExecutorThread
+from amph_common.testing import wait_until
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.context import Context
-from amph_common.spinning import ExecutorThread
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -12,7 +12,6 @@ from rclpy.qos import QoSProfile
 import soundfile
 from std_msgs.msg import String
 
-from amph_common.testing import wait_until
 from amph_language.speech import (KWS_THRESHOLD, MAX_KEYWORD_SPEECH_S, MAX_LEAD_SPEECH_S,
                                   MAX_RIVAL, MAX_TRAIL_SPEECH_S, MAX_WORD_SPEECH_S, RATE,
                                   read_htk_lattice, RETRY_EMPTY, TAIL_VERIFY,

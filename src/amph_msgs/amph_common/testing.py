@@ -59,14 +59,18 @@ def ros_domain():
 
 
 def wait_until(condition, timeout, period=0.01):
-    """Poll `condition()` until it is true or `timeout` seconds pass; return whether it was."""
+    """Poll `condition()` until it is truthy or `timeout` seconds pass; return its last value.
+
+    The one polling loop of the tests, benchmarks and experiments (a deadline, never a bare
+    sleep as the assertion).
+    """
     import time
     deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
+    while True:
+        value = condition()
+        if value or time.monotonic() > deadline:
+            return value
         time.sleep(period)
-    return True
 
 
 class SpunNodes:

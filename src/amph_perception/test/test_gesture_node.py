@@ -2,11 +2,12 @@
 
 import time
 
+from amph_common.spinning import ExecutorThread
+from amph_common.testing import wait_until
 from amph_msgs.msg import EmgSamples, Gesture, HandCommand
 from amph_msgs.srv import Calibrate
 import pytest
 import rclpy
-from amph_common.spinning import ExecutorThread
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -18,12 +19,7 @@ from amph_perception.gesture_node import GestureNode
 
 
 def wait_for(cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return cond()
+    return wait_until(cond, timeout, period=0.02)
 
 
 class Harness:

@@ -4,12 +4,13 @@ import os
 import threading
 import time
 
+from amph_common.spinning import ExecutorThread
+from amph_common.testing import wait_until
 from amph_msgs.msg import GraspExample, GraspLabel, GraspModel, GraspPrediction, HandCommand
 from amph_msgs.srv import Retrain
 import numpy as np
 import pytest
 import rclpy
-from amph_common.spinning import ExecutorThread
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -52,12 +53,7 @@ def ros():
 
 
 def wait_for(cond, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return cond()
+    return wait_until(cond, timeout, period=0.02)
 
 
 def add(ros, node):

@@ -3,12 +3,13 @@
 import math
 import time
 
+from amph_common.spinning import ExecutorThread
+from amph_common.testing import wait_until
 from amph_msgs.msg import HandCommand, HandStatus
 from amph_msgs.srv import PlaceObject
 import pytest
 import rclpy
 from rclpy.context import Context
-from amph_common.spinning import ExecutorThread
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -78,13 +79,7 @@ def ros():
 
 
 def wait_for(condition, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.01)
-    return condition()
+    return wait_until(condition, timeout, period=0.01)
 
 
 def call(client, request, timeout=10.0):
