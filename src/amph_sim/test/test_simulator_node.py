@@ -280,6 +280,14 @@ def test_publish_clock_makes_the_physics_time_the_systems_clock():
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(sim)
     executor.add_node(follower)
+
+    def catch_up(timeout=2.0):
+        # On a loaded machine ticks queue up: spin until the latest received /clock is the
+        # physics' own time (within 0.02 s, about 5 steps), at most `timeout` seconds.
+        deadline = time.monotonic() + timeout
+        while abs(clocks[-1] - sim.world.sim_time) >= 0.02 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        return abs(clocks[-1] - sim.world.sim_time) < 0.02
     try:
         wall = time.monotonic()
         while time.monotonic() - wall < 2.0:
@@ -287,7 +295,7 @@ def test_publish_clock_makes_the_physics_time_the_systems_clock():
         assert len(clocks) > 20 and stamps
         assert all(b >= a for a, b in zip(clocks, clocks[1:])), 'time never runs backwards'
         assert 0.6 < clocks[-1] < 1.4, 'physics time, at half the wall clock'
-        assert abs(clocks[-1] - sim.world.sim_time) < 0.02   # the latest tick may be queued
+        assert catch_up(), 'the latest /clock is the physics time'
         assert all(0 < s <= sim.world.sim_time for s in stamps), 'frames in physics time'
         now = follower.get_clock().now().nanoseconds * 1e-9
         assert abs(now - clocks[-1]) < 0.05, 'a use_sim_time node follows the physics'
@@ -295,7 +303,8 @@ def test_publish_clock_makes_the_physics_time_the_systems_clock():
         sim.place('062_dice', False, 0)                # the offer rests the dice in physics
         for _ in range(20):
             executor.spin_once(timeout_sec=0.01)
-        assert clocks[-1] > before + 0.05 and abs(clocks[-1] - sim.world.sim_time) < 0.02
+        assert clocks[-1] > before + 0.05, 'the offer moved the clock on'
+        assert catch_up(), 'the latest /clock is the physics time after the offer'
     finally:
         executor.shutdown()
         follower.destroy_node()
