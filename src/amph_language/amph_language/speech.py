@@ -71,6 +71,10 @@ RETRY = ({'dither': 60.0}, {'topn': 8}, {'lw': 6.5, 'wip': 0.65})
 #: three acted on one more everyday sentence (see the package README).
 RETRY_EMPTY = 1
 
+#: The keyword spotter must find the keyword within the first WIDE_KWS_S seconds of a
+#: path-less utterance for the wide-beam retry (SpeechRecognizer wide_retry, off) to run.
+WIDE_KWS_S = 1.0
+
 #: A keyword shorter than this (seconds) was forced onto other speech (tuning voices: 0.2
 #: until the other-speech sets; 0.28 kept every command and turned away 11 of the 16
 #: enrollment-script sentences acted on with 0.2; a spoken "hand" lasted >= 0.32 s).
@@ -490,7 +494,8 @@ class SpeechRecognizer:
                  lm_options=None, max_lead_speech_s=MAX_LEAD_SPEECH_S,
                  max_trail_speech_s=MAX_TRAIL_SPEECH_S,
                  max_keyword_speech_s=MAX_KEYWORD_SPEECH_S,
-                 max_word_speech_s=MAX_WORD_SPEECH_S, **options):
+                 max_word_speech_s=MAX_WORD_SPEECH_S, wide_retry=None,
+                 wide_from_keyword=False, wide_kws_s=WIDE_KWS_S, **options):
         """Build the decoder; `keyword=''` listens without a keyword.
 
         dither: standard deviation (in 16-bit steps) of the fixed-seed noise added before
@@ -605,6 +610,26 @@ class SpeechRecognizer:
         pronunciations: a CMU-style file of extra pronunciation variants of grammar words
         (added to the shipped dictionary's): a path, or a name in data/ such as PRONUNCIATIONS;
         None = the shipped ones only.
+        wide_retry: one more decode, with wider beams, of an utterance in which neither the
+        search nor its `retry_empty` retries found any path, but only when the keyword
+        spotter (threshold kws_threshold, KWS_THRESHOLD when that is None) finds the keyword
+        in the utterance's first wide_kws_s seconds, so that speech without the keyword near
+        the start costs one short spotter pass and nothing more; a dict of pocketsphinx
+        options and/or 'dither', e.g. {'beam': 1e-55, 'wbeam': 1e-35} (None = off, the
+        default). What it finds goes through every check a command does (keyword
+        confirmation, rivals, alignment, edges, verification, tail verification); a partial
+        path it finds is not retried. wide_from_keyword: decode (and check) only the audio
+        from 0.1 s before the spotted keyword's start. Measured on the tuning voices and not
+        adopted (22 Dec 2026, bench_language.py --set tuning beside the shipped recogniser:
+        342 of 370 right, 10 path-less): beams 1e-55/1e-35, 1e-60/1e-40 (also from the
+        keyword, with pbeam 1e-60, with lw 6.5 / wip 0.65) and 1e-70/1e-50 (pbeam 1e-70)
+        found a path for 2-10 of the 10, all partial, not verified or of low confidence: no
+        right command more (342 each, 0 wrong, 0 out-of-grammar), but all but the lw 6.5 one
+        acted on one more everyday sentence ("My hand hurts after carrying the shopping bags"
+        -> "hand not that hand open down", en-gb, white noise), and everyday speech decoded
+        21-30 % slower in thread CPU (1e-70 or lw 6.5: 2.8-2.9x the CPU): the spotter also
+        fires on many sentences without "hand". bench_speech_speed.py, interleaved: 9.1x
+        real time against the shipped 9.97x.
         Further keyword arguments are pocketsphinx options (beam=1e-60, ...).
         """
         from amph_language.parser import CykParser
@@ -698,6 +723,16 @@ class SpeechRecognizer:
                                           **{**options, 'wip': float(wip), 'lw': float(lw),
                                              **extra}) if extra else self.decoder)
             self.retry.append((dither, decoder))
+        self.wide = None
+        if wide_retry:
+            extra = dict(wide_retry)
+            dither = float(extra.pop('dither', self.dither))
+            self.wide = (dither, self._make_decoder(
+                hmm, self._dictionary, **{**options, 'wip': float(wip), 'lw': float(lw),
+                                          **extra}))
+        self.wide_from_keyword = bool(wide_from_keyword)
+        self.wide_kws_s = float(wide_kws_s)
+        self.wide_tried = False     # whether the last recognize ran the wide retry
 
     def _dictionary_of(self, words):
         """Return the dictionary text of `words` (shipped and extra pronunciations)."""
@@ -991,30 +1026,9 @@ class SpeechRecognizer:
         if audio.size < RATE // 10:
             result.reason = 'too short (< 0.1 s)'
             return result
+        self.wide_tried = False
         for i, (dither, decoder) in enumerate([(self.dither, self.decoder)] + self.retry):
-            result = SpeechResult(audio_s=audio.size / RATE)
-            heard = self._dithered(audio, dither)
-            self._last_heard, self.last_align_score = heard, None
-            self._decoded = None
-            self._interpret(self._decode(heard, decoder), result, at)
-            self._confirm_keyword(audio, result)
-            if result.accepted and self.accept is not None and not self.accept(result.text):
-                result.accepted, result.text = False, ''
-                result.reason = f'not a command: {result.heard!r}'
-            if result.accepted:
-                self._check_rivals(decoder, result, heard)
-            if result.accepted and self.aligner is not None and not self.aligns(
-                    heard, result.heard):
-                result.accepted, result.text = False, ''
-                result.reason = f'not aligned: {result.heard!r} does not fit the audio'
-            if result.accepted:
-                self._check_edges(audio, result)
-            if result.accepted and self.verify_threshold is not None:
-                self._verify(result)
-            if result.accepted and (self.lm_rival is not None
-                                    or self.tail_verify is not None):
-                self._rival_check(result)
-            result.decode_s = time.perf_counter() - t0
+            result = self._attempt(audio, dither, decoder, at, t0)
             if (result.accepted or (not result.heard and i >= self.retry_empty)
                     or result.reason.startswith('keyword')
                     or result.reason.startswith('not aligned')
@@ -1024,6 +1038,62 @@ class SpeechRecognizer:
                     or (result.reason.startswith('low confidence') and not self.rival_retry)
                     or (self.keyword and not result.keyword and result.heard)):
                 break
+        if self.wide is not None and not result.heard and self.keyword:
+            start = self.keyword_near_start(audio)
+            if start is not None:
+                self.wide_tried = True
+                whole = result.audio_s
+                if self.wide_from_keyword:
+                    audio = audio[max(0, start - RATE // 10):]
+                result = self._attempt(audio, *self.wide, at, t0)
+                result.audio_s = whole
+        return result
+
+    def keyword_near_start(self, audio):
+        """Return the keyword's first sample if the spotter finds it early, else None.
+
+        The spotter is the keyword confirmation's (kws_threshold, KWS_THRESHOLD when off) on
+        `audio` (int16) from its start to wide_kws_s seconds, dithered as the search's.
+        """
+        threshold = KWS_THRESHOLD if self.kws_threshold is None else self.kws_threshold
+        heard = self._dithered(np.ascontiguousarray(audio[:int(self.wide_kws_s * RATE)],
+                                                    dtype=np.int16), self.dither)
+        d = self.spotter(threshold)
+        d.start_utt()
+        d.process_raw(heard.tobytes(), no_search=False, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        if hyp is None or self.keyword not in hyp.hypstr.split():
+            return None
+        starts = [g.start_frame for g in (d.seg() or [])
+                  if _base_word(g.word) == self.keyword.split()[0]]
+        return min(starts) * (RATE // 100) if starts else 0
+
+    def _attempt(self, audio, dither, decoder, at, t0):
+        """Decode `audio` once with `decoder` at `dither`; a SpeechResult after every check."""
+        result = SpeechResult(audio_s=audio.size / RATE)
+        heard = self._dithered(audio, dither)
+        self._last_heard, self.last_align_score = heard, None
+        self._decoded = None
+        self._interpret(self._decode(heard, decoder), result, at)
+        self._confirm_keyword(audio, result)
+        if result.accepted and self.accept is not None and not self.accept(result.text):
+            result.accepted, result.text = False, ''
+            result.reason = f'not a command: {result.heard!r}'
+        if result.accepted:
+            self._check_rivals(decoder, result, heard)
+        if result.accepted and self.aligner is not None and not self.aligns(
+                heard, result.heard):
+            result.accepted, result.text = False, ''
+            result.reason = f'not aligned: {result.heard!r} does not fit the audio'
+        if result.accepted:
+            self._check_edges(audio, result)
+        if result.accepted and self.verify_threshold is not None:
+            self._verify(result)
+        if result.accepted and (self.lm_rival is not None
+                                or self.tail_verify is not None):
+            self._rival_check(result)
+        result.decode_s = time.perf_counter() - t0
         return result
 
     def lattice(self, decoder=None):
