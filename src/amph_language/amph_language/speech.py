@@ -624,9 +624,10 @@ class SpeechRecognizer:
         342 of 370 right, 10 path-less): beams 1e-55/1e-35, 1e-60/1e-40 (also from the
         keyword, with pbeam 1e-60, with lw 6.5 / wip 0.65) and 1e-70/1e-50 (pbeam 1e-70)
         found a path for 2-10 of the 10, all partial, not verified or of low confidence: no
-        right command more (342 each, 0 wrong, 0 out-of-grammar), but all but the lw 6.5 one
-        acted on one more everyday sentence ("My hand hurts after carrying the shopping bags"
-        -> "hand not that hand open down", en-gb, white noise), and everyday speech decoded
+        right command more (342 each, 0 wrong, 0 out-of-grammar), but all but 1e-60 with lw
+        6.5 acted on one more everyday sentence ("My hand hurts after carrying the shopping
+        bags" -> "hand not that hand open down", en-gb, white noise; 1e-70 with lw 6.5: "Give
+        me a hand ..." -> hook grasp), and everyday speech decoded
         21-30 % slower in thread CPU (1e-70 or lw 6.5: 2.8-2.9x the CPU): the spotter also
         fires on many sentences without "hand". bench_speech_speed.py, interleaved: 9.1x
         real time against the shipped 9.97x.
