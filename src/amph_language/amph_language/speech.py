@@ -973,14 +973,21 @@ class SpeechRecognizer:
         if end is None or threshold is None:
             return False
         stop = (end + 1) * (RATE // 100) + int(self.kws_margin_s * RATE)
-        heard = self._dithered(np.ascontiguousarray(audio[:stop], dtype=np.int16),
-                               self.dither)
+        return self._spot(audio[:stop], threshold) is not None
+
+    def _spot(self, audio, threshold):
+        """Run the keyword spotter at `threshold` on int16 `audio`, dithered as the search's.
+
+        Returns the spotter (its seg() holds the keyword's segments) when it found the
+        keyword, else None.
+        """
+        heard = self._dithered(np.ascontiguousarray(audio, dtype=np.int16), self.dither)
         d = self.spotter(threshold)
         d.start_utt()
         d.process_raw(heard.tobytes(), no_search=False, full_utt=True)
         d.end_utt()
         hyp = d.hyp()
-        return hyp is not None and self.keyword in hyp.hypstr.split()
+        return d if hyp is not None and self.keyword in hyp.hypstr.split() else None
 
     def _confirm_keyword(self, audio, result):
         """Turn the command (or arming) away when the keyword spotter does not confirm it."""
@@ -1057,14 +1064,8 @@ class SpeechRecognizer:
         `audio` (int16) from its start to wide_kws_s seconds, dithered as the search's.
         """
         threshold = KWS_THRESHOLD if self.kws_threshold is None else self.kws_threshold
-        heard = self._dithered(np.ascontiguousarray(audio[:int(self.wide_kws_s * RATE)],
-                                                    dtype=np.int16), self.dither)
-        d = self.spotter(threshold)
-        d.start_utt()
-        d.process_raw(heard.tobytes(), no_search=False, full_utt=True)
-        d.end_utt()
-        hyp = d.hyp()
-        if hyp is None or self.keyword not in hyp.hypstr.split():
+        d = self._spot(audio[:int(self.wide_kws_s * RATE)], threshold)
+        if d is None:
             return None
         starts = [g.start_frame for g in (d.seg() or [])
                   if _base_word(g.word) == self.keyword.split()[0]]
