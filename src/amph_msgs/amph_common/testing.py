@@ -83,7 +83,7 @@ class SpunNodes:
 
     def __init__(self, context, nodes=()):
         self.context = context
-        self.nodes, self.executors, self.threads = [], [], []
+        self.nodes, self.threads = [], []
         for node in nodes:
             self.add(node)
 
@@ -94,7 +94,6 @@ class SpunNodes:
         executor = executor or SingleThreadedExecutor(context=self.context)
         executor.add_node(node)
         self.nodes.append(node)
-        self.executors.append(executor)
         self.threads.append(ExecutorThread(executor, name=f'spin-{node.get_name()}').start())
         return node
 
