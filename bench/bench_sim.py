@@ -554,7 +554,7 @@ def dataset_montage(out_path, per_object=4, seed=0):
     import cv2
     import numpy as np
 
-    from amph_sim.dataset import render_scene, scene_for
+    from amph_sim.dataset import render_scene, scene_in_world
     from amph_sim.objects import OBJECT_NAMES
     from amph_sim.world import World
     world = World(collision=False)
@@ -562,7 +562,8 @@ def dataset_montage(out_path, per_object=4, seed=0):
     try:
         for name in OBJECT_NAMES:
             world.load_object(name)
-            scenes = [dict(scene_for(seed, name, k), noise=0.0) for k in range(per_object)]
+            scenes = [dict(scene_in_world(world, seed, name, k), noise=0.0)
+                      for k in range(per_object)]
             rows.append(np.hstack([render_scene(world, scene, 80, 60) for scene in scenes]))
     finally:
         world.close()

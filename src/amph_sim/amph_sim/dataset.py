@@ -6,7 +6,7 @@ distance (7-35 cm along the optical axis), offset in the view, yaw and a small t
 camera's small wobble (the wearer's arm); the floor and wall colours; the light's
 direction, colour and strength; the object's colour (+-10 % of its own) and sensor noise.
 
-Two scene versions (`SCENES`, the default 2; `render_dataset --scenes 1` for the old one):
+Three scene versions (`SCENES`, the default 3; `render_dataset --scenes 1|2` for older ones):
 
 1. The object stands on its own stand (World.load_object: a width that goes with the
    object, an identity cue a hand in use never sees), and any placement is kept, also one
@@ -16,6 +16,13 @@ Two scene versions (`SCENES`, the default 2; `render_dataset --scenes 1` for the
    the wearer's aim is plausible: the object's centre inside the frame and at least half of
    the bounding box of its projection (its convex hull's vertices through the palm camera's
    intrinsics, in front of the camera) inside the frame (`view_fraction`).
+3. Version 2, and a placement is also redrawn while the stand hides more than half of the
+   object (`MIN_VISIBLE`): a palm camera under the top of a stand wider than the object
+   sees the stand's side, not a dice on it (the segmentation masks of the scene with and
+   without the stand, World.visible_fraction). Version 2's scenes in which at least half of
+   the object shows are kept pixel for pixel (the redraws continue the same random stream).
+   Needs a World with the object loaded (`scene_in_world`); `scene_for` alone gives
+   versions 1 and 2.
 """
 
 import colorsys
@@ -27,14 +34,21 @@ import numpy as np
 from amph_sim.objects import OBJECT_NAMES, lookup
 
 #: The default scene version (see the module's docstring); 1 is the old generator.
-SCENES = 2
-VERSIONS = (1, 2)
+SCENES = 3
+VERSIONS = (1, 2, 3)
 #: Version 2: the stand's width is drawn log-uniformly from this range (m).
 STAND_RANGE = (0.01, 0.13)
 #: Version 2: the least fraction of the object's projected bounding box inside the frame.
 MIN_IN_VIEW = 0.5
 #: Version 2: placements drawn at most this many times (then ValueError: a bug, not data).
 MAX_DRAWS = 200
+#: Version 3: the least fraction of the object's pixels that the stand may leave in view.
+#: In the version-2 sets the stand hid more than three quarters of 4 of 120 training and 2
+#: of 100 held-out dice and under half of no other view of any object.
+MIN_VISIBLE = 0.5
+#: Version 3: the frame width (px) the visibility is judged at, whatever the image's size,
+#: so a seed gives the same scenes at every resolution (the height follows the aspect).
+VISIBLE_WIDTH = 160
 #: The palm camera's yaw in the world (rad) in the render world (World(collision=False),
 #: the hand at rest): level, turned -50 deg; test_dataset checks it against World.
 CAMERA_YAW = math.radians(-50.0)
@@ -133,24 +147,48 @@ def points_view_fraction(points, centre, scene, aspect=4 / 3, camera_yaw=CAMERA_
     return inside, float(cut_u * cut_v / area) if area > 0 else 0.0
 
 
-def scene_for(seed, name, index, version=SCENES, aspect=4 / 3):
+def scene_for(seed, name, index, version=SCENES, aspect=4 / 3, visible=None):
     """Return the random scene parameters of image `index` of object `name`.
 
-    version 2 (default) also returns 'stand_width' (m), 'draws' (placements drawn) and
-    'in_view' (view_fraction's fraction); version 1 is the old generator, image for image.
-    aspect: the frame's width / height the placement is checked against (version 2).
+    version 2 also returns 'stand_width' (m), 'draws' (placements drawn) and 'in_view'
+    (view_fraction's fraction); version 3 (default) also 'visible' (the fraction of the
+    object's pixels the stand leaves in view) and needs `visible`: a callable that poses a
+    scene and returns that fraction (scene_in_world gives one); version 1 is the old
+    generator, image for image.
+    aspect: the frame's width / height the placement is checked against (versions 2, 3).
     """
     if version not in VERSIONS:
         raise ValueError(f'scene version {version!r}; valid: {VERSIONS}')
+    if version == 3 and visible is None:
+        raise ValueError('scene version 3 judges what the stand hides: use scene_in_world '
+                         '(a World with the object loaded)')
     rng = random.Random(f'amph-{seed}-{name}-{index}')
-    if version == 2:
-        return _scene_v2(rng, name, aspect)
+    if version >= 2:
+        return _scene_v2(rng, name, aspect, visible if version == 3 else None)
     colour, far = _object_look(rng, name)
     # Version 1's draw order (the placement, then the look) keeps its images pixel for pixel.
     scene = _placement(rng, far)
     scene.update(_surroundings(rng), object_colour=colour + (1.0,),
                  noise=rng.uniform(0.0, 6.0), noise_seed=rng.randrange(2 ** 31))
     return scene
+
+
+def scene_in_world(world, seed, name, index, version=SCENES, aspect=4 / 3):
+    """Return scene_for's scene, judging a version-3 placement in `world`.
+
+    `world` (a World, collision=False) must have `name` loaded; each placement is posed in
+    it and its visibility measured at VISIBLE_WIDTH px wide (the frame's aspect).
+    """
+    if world.object_name != name:
+        raise ValueError(f'the world holds {world.object_name or "no object"!r}, not {name!r}')
+    width = VISIBLE_WIDTH
+    height = max(1, round(width / aspect))
+
+    def visible(scene):
+        eye, rot = pose_scene(world, scene)
+        return world.visible_fraction(width, height, eye=eye, rot=rot)
+    return scene_for(seed, name, index, version=version, aspect=aspect,
+                     visible=visible if version == 3 else None)
 
 
 def _object_look(rng, name):
@@ -189,8 +227,11 @@ def _placement(rng, far):
                 cam_roll=rng.uniform(-0.3, 0.3))
 
 
-def _scene_v2(rng, name, aspect):
-    """Draw a version-2 scene: the v1 ranges, the stand's width, a plausible aim."""
+def _scene_v2(rng, name, aspect, visible=None):
+    """Draw a version-2 scene, or version 3 with `visible` (the object not hidden).
+
+    The v1 ranges, the stand's width and a plausible aim.
+    """
     colour, far = _object_look(rng, name)
     scene = _surroundings(rng)
     scene.update(object_colour=colour + (1.0,),
@@ -199,16 +240,23 @@ def _scene_v2(rng, name, aspect):
     for draws in range(1, MAX_DRAWS + 1):
         scene.update(_placement(rng, far))
         inside, fraction = view_fraction(name, scene, aspect)
-        if inside and fraction >= MIN_IN_VIEW:
-            scene.update(draws=draws, in_view=round(fraction, 4))
-            return scene
+        if not (inside and fraction >= MIN_IN_VIEW):
+            continue
+        if visible is not None:
+            shown = float(visible(scene))
+            if not shown >= MIN_VISIBLE:
+                continue
+            scene.update(visible=round(shown, 4))
+        scene.update(draws=draws, in_view=round(fraction, 4))
+        return scene
     raise ValueError(f'{name}: no plausible placement in {MAX_DRAWS} draws')
 
 
-def render_scene(world, scene, width, height):
-    """Pose the loaded object as `scene` says and return the RGB image (uint8 HxWx3).
+def pose_scene(world, scene):
+    """Pose the loaded object, its stand, the colours and walls as `scene` says.
 
-    A version-2 scene also sets the stand's width; a version-1 scene leaves the stand as
+    Returns the palm camera's (eye, rotation) with the scene's wobble. A version-2 or 3
+    scene also sets the stand's width; a version-1 scene leaves the stand as
     World.load_object made it (the object's own).
     """
     if scene.get('stand_width') is not None:
@@ -223,6 +271,12 @@ def render_scene(world, scene, width, height):
     world.set_colours(floor=scene['floor'], wall=scene['wall'], obj=scene['object_colour'],
                       stand=scene['stand'], side_wall=scene['side_wall'])
     world.set_wall_distance(scene['wall_x'], scene['wall_y'])
+    return eye, cam
+
+
+def render_scene(world, scene, width, height):
+    """Pose the loaded object as `scene` says (pose_scene); return the RGB image (uint8 HxWx3)."""
+    eye, cam = pose_scene(world, scene)
     image = world.render(width, height, light=scene['light'], eye=eye, rot=cam)
     if scene['noise'] > 0:
         rng = np.random.default_rng(scene['noise_seed'])
@@ -236,7 +290,7 @@ def render_dataset(world, out_dir, per_object, seed, width=160, height=120, name
                    progress=None, version=SCENES):
     """Write out_dir/<grasp>/<object>_<k>.png + .json for every object; return the records.
 
-    When every image is written, out_dir/.complete names the scene version ('scenes 2'), so
+    When every image is written, out_dir/.complete names the scene version ('scenes 3'), so
     a cache of another version (or a partial one: the marker is removed first) is noticed.
     """
     import json
@@ -255,16 +309,18 @@ def render_dataset(world, out_dir, per_object, seed, width=160, height=120, name
         folder = os.path.join(out_dir, spec.grasp)
         os.makedirs(folder, exist_ok=True)
         for k in range(per_object):
-            scene = scene_for(seed, name, k, version=version, aspect=width / height)
+            scene = scene_in_world(world, seed, name, k, version=version, aspect=width / height)
             image = render_scene(world, scene, width, height)
             stem = f'{name}_{k:04d}'
             path = os.path.join(folder, stem + '.png')
             cv2.imwrite(path, image[:, :, ::-1])
             meta = dict(object=name, grasp=spec.grasp, seed=seed, index=k, width=width,
                         height=height, distance_m=round(scene['distance'], 4), scenes=version)
-            if version == 2:
+            if version >= 2:
                 meta.update(stand_width_m=round(scene['stand_width'], 4),
                             draws=scene['draws'], in_view=scene['in_view'])
+            if version == 3:
+                meta.update(visible=scene['visible'])
             with open(os.path.join(folder, stem + '.json'), 'w', encoding='utf-8') as f:
                 json.dump(meta, f)
             records.append(dict(meta, path=path))

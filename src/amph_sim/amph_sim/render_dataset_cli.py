@@ -1,13 +1,15 @@
 """`render_dataset`: palm-camera images of the seven YCB objects, labelled with grasps.
 
-    ros2 run amph_sim render_dataset --out DIR --per-object N --seed S [--scenes 1|2] [--json]
+    ros2 run amph_sim render_dataset --out DIR --per-object N --seed S [--scenes 1|2|3] [--json]
 
 Writes DIR/<grasp>/<object>_<k>.png with a DIR/<grasp>/<object>_<k>.json sidecar naming
 the object; the same seed gives the same images. When all are written, DIR/.complete names
-the scene version ('scenes 2'). --scenes 2 (default): the stand's width is drawn per image
+the scene version ('scenes 3'). --scenes 3 (default): the stand's width is drawn per image
 (1-13 cm, independent of the object) and placements are redrawn until the object's centre
-and at least half of its projected bounding box are in the frame. --scenes 1: the old
-generator (each object on its own stand, any placement), image for image.
+and at least half of its projected bounding box are in the frame and the stand hides at most
+half of the object's pixels. --scenes 2: the same without the stand check (the stand then
+hides a few small dice). --scenes 1: the old generator (each object on its own stand, any
+placement), image for image.
 """
 
 import argparse
@@ -27,11 +29,12 @@ def _parser():
     parser.add_argument('--height', type=int, default=120, help='image height (px)')
     parser.add_argument('--objects', default=','.join(OBJECT_NAMES),
                         help='comma-separated YCB names (default: all seven)')
-    parser.add_argument('--scenes', type=int, choices=(1, 2), default=2,
-                        help='scene version: 2 (default) draws the stand width per image and '
+    parser.add_argument('--scenes', type=int, choices=(1, 2, 3), default=3,
+                        help='scene version: 3 (default) draws the stand width per image, '
                         'keeps the object\'s centre and at least half of its projected '
-                        'bounding box in the frame; 1 is the old generator (each object on '
-                        'its own stand, any placement)')
+                        'bounding box in the frame and at least half of its pixels not '
+                        'hidden by the stand; 2 is the same without the stand check; 1 is '
+                        'the old generator (each object on its own stand, any placement)')
     parser.add_argument('--json', action='store_true', help='print a JSON summary')
     return parser
 
@@ -79,14 +82,14 @@ def main(argv=None):
                    width=args.width, height=args.height, scenes=args.scenes,
                    seconds=round(elapsed, 2),
                    images_per_second=round(len(records) / max(elapsed, 1e-9), 1))
-    if args.scenes == 2:
+    if args.scenes >= 2:
         summary['redrawn'] = sum(r['draws'] > 1 for r in records)
         summary['draws_rejected'] = sum(r['draws'] - 1 for r in records)
     if args.json:
         print(json.dumps(summary))
     else:
         redrawn = (f'; {summary["redrawn"]} redrawn, {summary["draws_rejected"]} placements '
-                   'rejected' if args.scenes == 2 else '')
+                   'rejected' if args.scenes >= 2 else '')
         print(f'{len(records)} images (scenes {args.scenes}) in {elapsed:.1f} s -> {args.out} '
               f'({per_grasp}{redrawn})')
     return 0

@@ -801,6 +801,15 @@ class World:
             rot = aimed_rotation(rot, np.array(target) - eye, fraction)
         return eye, rot
 
+    def _camera_matrices(self, width, height, eye, rot):
+        """Return pybullet's view and projection matrices of a camera at a world pose."""
+        eye = np.array(eye) - self._frame_offset
+        forward, up = rot[:, 0], rot[:, 2]
+        view = pb.computeViewMatrix(tuple(eye), tuple(eye + forward), tuple(up))
+        proj = pb.computeProjectionMatrixFOV(CAMERA_FOV * height / width if width > height
+                                             else CAMERA_FOV, width / height, 0.01, 5.0)
+        return view, proj
+
     def render(self, width, height, light=None, eye=None, rot=None):
         """Return the palm camera's RGB image (height x width x 3 uint8).
 
@@ -809,11 +818,7 @@ class World:
         if eye is None:
             eye, rot = self.camera_pose()
         self._last_eye, self._last_rot = eye, rot
-        eye = np.array(eye) - self._frame_offset
-        forward, up = rot[:, 0], rot[:, 2]
-        view = pb.computeViewMatrix(tuple(eye), tuple(eye + forward), tuple(up))
-        proj = pb.computeProjectionMatrixFOV(CAMERA_FOV * height / width if width > height
-                                             else CAMERA_FOV, width / height, 0.01, 5.0)
+        view, proj = self._camera_matrices(width, height, eye, rot)
         kwargs = dict(lightDirection=(-0.4, 0.3, 1.0), shadow=0)
         kwargs.update(light or {})
         _, _, rgba, _, _ = pb.getCameraImage(width, height, view, proj,
@@ -821,6 +826,33 @@ class World:
                                              flags=pb.ER_NO_SEGMENTATION_MASK,
                                              physicsClientId=self.client, **kwargs)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+    def object_pixels(self, width, height, eye=None, rot=None):
+        """Return how many pixels of a width x height palm-camera frame show the object."""
+        if self.object is None:
+            return 0
+        if eye is None:
+            eye, rot = self.camera_pose()
+        view, proj = self._camera_matrices(width, height, eye, rot)
+        mask = pb.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
+                                 physicsClientId=self.client)[4]
+        return int((np.asarray(mask).reshape(height, width) == self.object).sum())
+
+    def visible_fraction(self, width, height, eye=None, rot=None):
+        """Return the fraction of the object's pixels in the frame that the stand leaves.
+
+        The object's pixels with the stand where it is over those with the stand away (the
+        stand is put back); 0.0 when the object covers no pixel of the frame at all.
+        """
+        shown = self.object_pixels(width, height, eye, rot)
+        stand = self._statics.get(self.stand)
+        self._put_static(self.stand, STAND_AWAY)
+        try:
+            whole = self.object_pixels(width, height, eye, rot)
+        finally:
+            if stand is not None:
+                self._put_static(self.stand, *stand)
+        return shown / whole if whole else 0.0
 
     def set_colours(self, floor=None, wall=None, obj=None, stand=None, side_wall=None):
         """Recolour the floor, walls, object or stand (rgba tuples)."""

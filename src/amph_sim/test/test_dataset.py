@@ -28,7 +28,7 @@ def _images(folder):
 def rendered(tmp_path_factory):
     base = tmp_path_factory.mktemp('ds')
     runs = []
-    for run, seed, scenes in (('a', 3, 2), ('b', 3, 2), ('c', 4, 2), ('v1', 3, 1)):
+    for run, seed, scenes in (('a', 3, 3), ('b', 3, 3), ('c', 4, 3), ('v1', 3, 1), ('v2', 3, 2)):
         out = str(base / run)
         assert render_dataset_cli.main(['--out', out, '--per-object', '3', '--seed', str(seed),
                                         '--width', '80', '--height', '60',
@@ -79,7 +79,7 @@ def test_scene_version_1_reproduces_old_images(rendered):
         (3, '062_dice', 1, 80, 60)]
     assert _digest(v1['hook/019_pitcher_base_0000.png'][:, :, ::-1]) == OLD_DIGESTS[
         (3, '019_pitcher_base', 0, 80, 60)]
-    # Version 2 (the default) draws other scenes from the same seed.
+    # Versions 2 and 3 (the default) draw other scenes from the same seed.
     v2 = _images(rendered[0])
     assert not np.array_equal(v1['pinch/062_dice_0001.png'], v2['pinch/062_dice_0001.png'])
     world = World(collision=False)
@@ -93,21 +93,21 @@ def test_scene_version_1_reproduces_old_images(rendered):
 
 def test_complete_marker_names_the_version(rendered, tmp_path):
     from amph_sim.dataset import folder_version
-    assert [folder_version(r) for r in rendered] == [2, 2, 2, 1]
+    assert [folder_version(r) for r in rendered] == [3, 3, 3, 1, 2]
     with open(os.path.join(rendered[0], '.complete')) as stream:
-        assert stream.read().strip() == 'scenes 2'
+        assert stream.read().strip() == 'scenes 3'
     with open(os.path.join(rendered[0], 'pinch', '062_dice_0000.json')) as stream:
         meta = json.load(stream)
-    assert meta['scenes'] == 2 and 0.01 <= meta['stand_width_m'] <= 0.13
-    assert meta['draws'] >= 1 and meta['in_view'] >= 0.5
+    assert meta['scenes'] == 3 and 0.01 <= meta['stand_width_m'] <= 0.13
+    assert meta['draws'] >= 1 and meta['in_view'] >= 0.5 and meta['visible'] >= 0.5
     assert folder_version(os.path.join(rendered[0], 'pinch')) is None
     # Without its marker a folder is known by its sidecars (none named: made before versions).
     os.remove(os.path.join(rendered[0], '.complete'))
     try:
-        assert folder_version(rendered[0]) == 2
+        assert folder_version(rendered[0]) == 3
     finally:
         with open(os.path.join(rendered[0], '.complete'), 'w') as stream:
-            stream.write('scenes 2\n')
+            stream.write('scenes 3\n')
     old = tmp_path / 'old'
     (old / 'pinch').mkdir(parents=True)
     (old / 'pinch' / '062_dice_0000.json').write_text(json.dumps({'object': '062_dice'}))
@@ -129,7 +129,7 @@ def test_camera_constants_match_the_world():
 
 def test_stand_width_is_drawn_independently_of_the_object():
     from amph_sim.dataset import scene_for, STAND_RANGE
-    widths = {name: [scene_for(5, name, k)['stand_width'] for k in range(60)]
+    widths = {name: [scene_for(5, name, k, version=2)['stand_width'] for k in range(60)]
               for name in OBJECTS}
     for name, values in widths.items():
         assert STAND_RANGE[0] <= min(values) < 0.015, name   # thinner than any own stand
@@ -172,7 +172,7 @@ def test_version_2_keeps_the_object_in_view():
     # Measured on the rendered segmentation mask (not on the generator's own geometry): the
     # object's bounding box at least half in the frame (less a pixel's rounding). The old
     # generator's pitcher #12 of seed 1 (7 cm away, a quarter in view) shows the check bites.
-    from amph_sim.dataset import scene_for, view_fraction
+    from amph_sim.dataset import scene_for, scene_in_world, view_fraction
     from amph_sim.world import World
     world = World(collision=False)
     try:
@@ -184,7 +184,7 @@ def test_version_2_keeps_the_object_in_view():
         for name in OBJECTS:
             world.load_object(name)
             for k in range(6):
-                scene = scene_for(11, name, k)
+                scene = scene_in_world(world, 11, name, k)
                 box, pixels = _wide_mask(world, scene)
                 assert box > 0.47 and pixels > 0.3, (name, k, box, pixels)
                 # The generator's geometry never claims more than the mask shows.
@@ -198,14 +198,14 @@ def test_version_2_keeps_the_object_in_view():
 def test_every_object_is_in_view():
     # Each scene's object must cover part of the image: render it, then the same scene
     # with the object moved out of view, and count the pixels that changed.
-    from amph_sim.dataset import render_scene, scene_for
+    from amph_sim.dataset import render_scene, scene_in_world
     from amph_sim.world import World
     world = World(collision=False)
     try:
         for name in OBJECTS:
             world.load_object(name)
             for k in range(3):
-                scene = scene_for(7, name, k)
+                scene = scene_in_world(world, 7, name, k)
                 scene['noise'] = 0.0
                 with_object = render_scene(world, scene, 80, 60)
                 world.pose_object_at((5.0, 5.0, 1.0), 0.0, stand=False)
@@ -217,13 +217,52 @@ def test_every_object_is_in_view():
         world.close()
 
 
+def test_version_3_redraws_what_the_stand_hides(rendered):
+    # Seed 1's dice #94 of version 2 sits on a stand wider than it, seen from below the
+    # stand's top: not one of its pixels shows (version 2 keeps it: its geometry is in view).
+    from amph_sim.dataset import (MIN_VISIBLE, pose_scene, render_scene, scene_for,
+                                  scene_in_world)
+    from amph_sim.world import World
+    world = World(collision=False)
+    try:
+        world.load_object('062_dice')
+        old = scene_for(1, '062_dice', 94, version=2)
+        eye, rot = pose_scene(world, old)
+        assert world.visible_fraction(160, 120, eye=eye, rot=rot) < 0.05
+        assert world.object_pixels(160, 120, eye=eye, rot=rot) < 5
+        new = scene_in_world(world, 1, '062_dice', 94)
+        assert new['draws'] > old['draws'] and new['visible'] >= MIN_VISIBLE
+        eye, rot = pose_scene(world, new)
+        assert world.visible_fraction(160, 120, eye=eye, rot=rot) >= MIN_VISIBLE
+        assert world.object_pixels(160, 120, eye=eye, rot=rot) > 50
+        # The stand is back where the scene put it after the check (it was moved away).
+        stand = world._statics[world.stand]
+        render_scene(world, new, 80, 60)
+        assert world._statics[world.stand] == stand
+        # A version-2 scene the stand does not hide is kept as it was, draw for draw.
+        kept = scene_in_world(world, 1, '062_dice', 0)
+        assert {k: v for k, v in kept.items() if k != 'visible'} == scene_for(
+            1, '062_dice', 0, version=2)
+        with pytest.raises(ValueError, match='scene_in_world'):
+            scene_for(1, '062_dice', 0, version=3)
+        with pytest.raises(ValueError, match='062_dice'):
+            scene_in_world(world, 1, '013_apple', 0)
+    finally:
+        world.close()
+    # Rendered through the tool, version 3 and version 2 agree wherever nothing was hidden.
+    v3, v2 = _images(rendered[0]), _images(rendered[4])
+    assert v3.keys() == v2.keys()
+    same = sum(np.array_equal(v3[k], v2[k]) for k in v3)
+    assert same >= len(v3) - 2, same
+
+
 def test_bad_input_one_line(capsys, tmp_path):
     assert render_dataset_cli.main(['--out', str(tmp_path), '--objects', 'teapot']) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and '013_apple' in err
     assert render_dataset_cli.main(['--out', str(tmp_path), '--per-object', '0']) == 2
     with pytest.raises(SystemExit) as exit_info:
-        render_dataset_cli.main(['--out', str(tmp_path), '--scenes', '3'])
+        render_dataset_cli.main(['--out', str(tmp_path), '--scenes', '4'])
     assert exit_info.value.code == 2
 
 
