@@ -13,7 +13,7 @@ other in one process, on an isolated ROS domain. Each call records the version i
 how far the output layer moved from the six-object model's (largest weight change) and the
 process's resident memory after it (the node runs in this process).
 
-    python bench/bench_adapt_service.py --data out/render2/train [--model M.safetensors]
+    python bench/bench_adapt_service.py --data out/render3/train [--model M.safetensors]
 
 Writes out/bench/adapt_service.json.
 """
@@ -172,7 +172,7 @@ def run(data, model=None, new_object='011_banana', per_call=8, calls=3, settle_s
 def main():
     """Parse arguments, train or load the six-object model, time both settings."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--data', default='out/render2/train',
+    parser.add_argument('--data', default='out/render3/train',
                         help='a rendered dataset (render_dataset --out DIR)')
     parser.add_argument('--model', help='six-object model file (default: train one)')
     parser.add_argument('--new-object', default='011_banana')

@@ -1,6 +1,6 @@
 """The paper's experiment 3 (adaptation to a new object) through the running system.
 
-    python experiments/exp3_adaptation.py [--train out/render2/train] [--test out/render2/test]
+    python experiments/exp3_adaptation.py [--train out/render3/train] [--test out/render3/test]
         [--per-object N] [--test-per-object N] [--step 20] [--steps 6] [--rate 20]
 
 The real nodes run as processes (amph_control.bringup.Supervisor, as `bringup` starts
@@ -11,9 +11,10 @@ each rendered view by its pixels, and labels it on /grasp/label (by the frame's 
 the object's grasp, so the collector pairs label and frame, the recorder and the trainer
 store the example. Then:
 
-The default views are render_dataset's scene version 2 (out/render2: the stand's width drawn
-per image, the object at least half in view); out/render holds version 1. A training and a
-held-out folder whose .complete markers name different versions are refused.
+The default views are render_dataset's scene version 3 (out/render3: the stand's width drawn
+per image, the object at least half in view and at most half hidden by the stand);
+out/render2 and out/render hold versions 2 and 1. A training and a held-out folder whose
+.complete markers name different versions are refused.
 
 1. the six known objects' training views (render_dataset seed 1) are labelled, and
    /trainer/retrain FULL trains the first model;
@@ -397,9 +398,9 @@ def plot(result, path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--train', default=os.path.join(TOP, 'out', 'render2', 'train'),
+    parser.add_argument('--train', default=os.path.join(TOP, 'out', 'render3', 'train'),
                         help='render_dataset --seed 1 output (DIR/<grasp>/<id>.png + .json)')
-    parser.add_argument('--test', default=os.path.join(TOP, 'out', 'render2', 'test'),
+    parser.add_argument('--test', default=os.path.join(TOP, 'out', 'render3', 'test'),
                         help='render_dataset --seed 2 output (held-out views)')
     parser.add_argument('--per-object', type=int, default=120,
                         help='training views of each of the six objects (0 = all)')
