@@ -34,8 +34,9 @@ Recipe.feature_lr (the feature layers' share of the learning rate) for every mod
 run, --backbone FILE is the backbone of the @shapes entries (the shipped one otherwise),
 --adapt-new-weight W the CNN's AdaptRecipe.new_weight (the new examples' weight in
 adaptation; likewise --adapt-new-copies K, --adapt-new-group on|off, --adapt-steps,
---adapt-lr, --adapt-anchor, --adapt-distill set those AdaptRecipe fields for the CNN), and
---tag T names the validation file vision_validate_T.json:
+--adapt-lr, --adapt-anchor, --adapt-distill, --adapt-refit, --adapt-block-steps,
+--adapt-block-lr, --adapt-block-batch and --adapt-logit-adjust set those AdaptRecipe fields
+for the CNN), and --tag T names the validation file vision_validate_T.json:
 
     python bench/bench_vision.py --data D --validate 4 --arch cnn@scratch cnn --tag shapes
 
@@ -498,7 +499,9 @@ def adapt_overrides(args):
              'steps': args.adapt_steps, 'lr': args.adapt_lr, 'anchor': args.adapt_anchor,
              'distill': args.adapt_distill,
              'new_group': None if args.adapt_new_group is None else args.adapt_new_group == 'on',
-             'recalibrate': args.adapt_recalibrate}
+             'recalibrate': args.adapt_recalibrate, 'refit': args.adapt_refit,
+             'block_steps': args.adapt_block_steps, 'block_lr': args.adapt_block_lr,
+             'block_batch': args.adapt_block_batch, 'logit_adjust': args.adapt_logit_adjust}
     return {name: value for name, value in flags.items() if value is not None}
 
 
@@ -543,6 +546,16 @@ def main(argv=None):
                         help='AdaptRecipe.distill')
     parser.add_argument('--adapt-recalibrate', choices=('off', 'augmented'),
                         default=None, help='AdaptRecipe.recalibrate (temperature after adapt)')
+    parser.add_argument('--adapt-refit', choices=('head', 'last_block', 'last_block_bn'),
+                        default=None, help='AdaptRecipe.refit (the last block with the layer)')
+    parser.add_argument('--adapt-block-steps', type=int, default=None,
+                        help='AdaptRecipe.block_steps')
+    parser.add_argument('--adapt-block-lr', type=float, default=None,
+                        help='AdaptRecipe.block_lr')
+    parser.add_argument('--adapt-block-batch', type=int, default=None,
+                        help='AdaptRecipe.block_batch')
+    parser.add_argument('--adapt-logit-adjust', type=float, default=None, metavar='TAU',
+                        help='AdaptRecipe.logit_adjust (bias - TAU * log of the class shares)')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)

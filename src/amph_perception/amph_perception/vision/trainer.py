@@ -24,7 +24,7 @@ from torch import nn
 from amph_perception.vision.calibration import (expected_calibration_error, fit_temperature,
                                                 posteriors_from_logits)
 from amph_perception.vision.classifier import embed_views, logits_of, posteriors_of
-from amph_perception.vision.models import build_model
+from amph_perception.vision.models import _mean_std, build_model
 from amph_perception.vision.pretrain import init_for, start_features
 
 
@@ -57,6 +57,11 @@ class Recipe:
 
 #: Where adapt() refits the temperature after the output layer (AdaptRecipe.recalibrate).
 RECALIBRATE = ('off', 'augmented')
+#: What adapt() refits (AdaptRecipe.refit): the output layer alone ('head'); then, for
+#: block_steps more steps, the CNN's last convolutional block with it ('last_block': its
+#: convolution and batch-norm scale and shift), or only that block's batch-norm scale and
+#: shift ('last_block_bn'). Measured: the comment below CNN_ADAPT_RECALIBRATE.
+REFIT = ('head', 'last_block', 'last_block_bn')
 
 
 @dataclass
@@ -91,6 +96,22 @@ class AdaptRecipe:
     #: At most this many examples for recalibrate 'augmented': every new one, and old ones
     #: spread evenly over the grasps (balanced_replay) for the rest.
     recalibrate_max: int = 250
+    #: What is refitted (REFIT): 'head', or after the output layer's `steps` also the CNN's
+    #: last convolutional block together with it ('last_block', 'last_block_bn': its
+    #: batch-norm scale and shift only) for `block_steps` Adam steps at `block_lr`, each on
+    #: every new example and old ones drawn at random up to `block_batch` examples, with the
+    #: same targets (distillation towards the previous model on the old examples). The
+    #: frozen blocks run once per call; the batch-norm statistics stay. It needs the inputs
+    #: of every old example (adapt's features cannot be used: the block changes them).
+    refit: str = 'head'
+    block_steps: int = 25
+    block_lr: float = 1e-3
+    block_batch: int = 128
+    #: Post-hoc logit adjustment (tau): after the refit the output layer's bias of each grasp
+    #: drops by tau * log(p / q), p the grasp's share of the refit's examples (a new example
+    #: and its copies count once), q its share in a balanced set of the same grasps (the
+    #: six-object set: one object per grasp, as many views each). 0: off.
+    logit_adjust: float = 0.0
 
     def check(self):
         """Raise ValueError naming the first field whose value cannot be used."""
@@ -122,6 +143,20 @@ class AdaptRecipe:
         if not isinstance(self.new_group, bool):
             raise ValueError(f'AdaptRecipe.new_group must be True or False, not '
                              f'{self.new_group!r}')
+        if self.refit not in REFIT:
+            raise ValueError(f'AdaptRecipe.refit must be one of {", ".join(REFIT)}, '
+                             f'not {self.refit!r}')
+        for name in ('block_steps', 'block_batch'):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ValueError(f'AdaptRecipe.{name} must be a whole number >= 1, not '
+                                 f'{value!r}')
+        if not (math.isfinite(self.block_lr) and self.block_lr > 0):
+            raise ValueError(f'AdaptRecipe.block_lr must be a finite number > 0, not '
+                             f'{self.block_lr!r}')
+        if not (math.isfinite(self.logit_adjust) and self.logit_adjust >= 0):
+            raise ValueError(f'AdaptRecipe.logit_adjust must be a finite number >= 0, not '
+                             f'{self.logit_adjust!r}')
 
 
 #: The CNN weighs every example the same (class_weights False). On 4 validation folds of the
@@ -541,6 +576,106 @@ def embed_inputs(model, inputs, batch_size=256):
     return torch.cat(out) if out else torch.zeros(0)
 
 
+def _block_start(model, refit):
+    """Return the index in model.features where the refitted part of refit starts.
+
+    'last_block': the last convolution; 'last_block_bn': the batch norm after it. ValueError
+    if the model has no convolutional blocks (the paper's MLP).
+    """
+    layers = getattr(model, 'features', None)
+    convs = ([i for i, m in enumerate(layers) if isinstance(m, nn.Conv2d)]
+             if isinstance(layers, nn.Sequential) and hasattr(model, '_taps') else [])
+    if not convs:
+        raise ValueError(f'AdaptRecipe.refit {refit!r} needs a CNN with convolutional blocks')
+    start = convs[-1] + (1 if refit == 'last_block_bn' else 0)
+    if refit == 'last_block_bn' and not isinstance(layers[start], nn.BatchNorm2d):
+        raise ValueError('AdaptRecipe.refit last_block_bn needs a batch norm after the last '
+                         'convolution')
+    return start
+
+
+def _frozen_embed(model, x, start):
+    """Return (what the output layer sees from before `start`, the activation at `start`).
+
+    GraspCNN.embed split at model.features[start]: the colour statistics and the taps before
+    it, and the input of that layer; _tail_embed gives the rest.
+    """
+    outs = list(_mean_std(x))
+    f = x
+    for i in range(start):
+        f = model.features[i](f)
+        if i in model._taps:
+            outs += [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
+    return torch.cat(outs, dim=1), f
+
+
+def _tail_embed(model, f, start):
+    """Return the output layer's inputs from model.features[start:] run on `f`."""
+    outs = []
+    for i in range(start, len(model.features)):
+        f = model.features[i](f)
+        if i in model._taps:
+            outs += [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
+    return torch.cat(outs, dim=1)
+
+
+def logit_adjustment(labels, mass, tau):
+    """Return the change of the output layer's bias (K,) of AdaptRecipe.logit_adjust.
+
+    -tau * log(p / q) for each grasp with examples: p its share of `labels` (each example
+    weighing `mass`), q its share in a balanced set of the same grasps; 0 for the others.
+    """
+    freq = torch.bincount(torch.as_tensor(labels), weights=torch.as_tensor(mass).double(),
+                          minlength=len(GRASPS))
+    present = freq > 0
+    shift = torch.zeros(len(GRASPS), dtype=torch.float64)
+    p = freq[present] / freq.sum()
+    shift[present] = -tau * torch.log(p * int(present.sum()))
+    return shift.float()
+
+
+def _refit_block(model, start, recipe, frozen, cached, target, n_new, rng):
+    """Refit model.features[start:] (AdaptRecipe.refit) with the output layer, in place.
+
+    `frozen`, `cached`: _frozen_embed of the refit's examples (the new ones first, n_new);
+    `target`: their weighted soft targets (rows sum to the examples' weights). Each step
+    takes every new example and up to block_batch - n_new old ones at random, the old
+    ones' weights scaled by how many they stand for. Batch-norm statistics stay (eval).
+    """
+    block = model.features[start:]
+    if recipe.refit == 'last_block_bn':
+        params = [p for m in block if isinstance(m, nn.BatchNorm2d) for p in m.parameters()]
+    else:
+        params = list(block.parameters())
+    for p in model.parameters():
+        p.requires_grad_(False)
+    for p in params + list(model.head.parameters()):
+        p.requires_grad_(True)
+    model.eval()
+    n_old = len(target) - n_new
+    take = max(0, min(n_old, int(recipe.block_batch) - n_new))
+    opt = torch.optim.Adam(params + list(model.head.parameters()), lr=recipe.block_lr)
+    for _ in range(int(recipe.block_steps)):
+        if take < n_old:
+            rows = torch.as_tensor(np.concatenate([
+                np.arange(n_new), n_new + rng.choice(n_old, take, replace=False)]))
+            t = target[rows].clone()
+            t[n_new:] *= n_old / take
+        else:
+            rows, t = None, target
+        f_in = cached if rows is None else cached[rows]
+        fz = frozen if rows is None else frozen[rows]
+        logits = model.head(torch.cat([fz, _tail_embed(model, f_in, start)], dim=1))
+        loss = -(t * torch.log_softmax(logits, dim=1)).sum()
+        if not torch.isfinite(loss):
+            raise RuntimeError(f'adaptation diverged (loss {float(loss)})')
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    for p in model.parameters():
+        p.requires_grad_(True)
+
+
 def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, features=None):
     """Return a copy of `model` whose output layer is refitted to new and old examples.
 
@@ -550,6 +685,9 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
     max_replay, class-balanced beyond), with class weights, distillation towards the
     previous layer's outputs on the old examples and a pull (anchor) towards its weights.
     Cost: one forward pass per example plus a few hundred steps on small feature vectors.
+    Options (off by default, AdaptRecipe.refit and logit_adjust): the CNN's last block
+    refitted with the output layer afterwards, and the output layer's bias corrected for
+    the grasps' shares of the refit's examples.
     features: (new, old), the feature layers' output for new_inputs and old_inputs (as
     embed_inputs gives them, e.g. the first view of classifier.embed_views) to spare that
     pass; None computes them.
@@ -560,6 +698,10 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
     """
     recipe = recipe or AdaptRecipe()
     recipe.check()
+    start = None if recipe.refit == 'head' else _block_start(model, recipe.refit)
+    if start is not None and features is not None:
+        raise ValueError(f'AdaptRecipe.refit {recipe.refit!r} changes the features: give the '
+                         f'inputs, not features')
     new_inputs = np.asarray(new_inputs, np.float32)
     new_labels = np.asarray(new_labels, np.int64)
     old_labels = np.asarray(old_labels, np.int64)
@@ -601,7 +743,15 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
                                                                  recipe.seed)])
         new_labels = np.tile(new_labels, copies + 1)
     n_new = len(new_labels)
-    if features is None:
+    if start is not None:  # the frozen blocks run once: their taps and the block's input
+        both = np.concatenate([new_inputs, old_rows(replayed)])
+        with torch.no_grad():
+            parts = [_frozen_embed(out, torch.as_tensor(both[i:i + 256]), start)
+                     for i in range(0, len(both), 256)]
+            frozen = torch.cat([p[0] for p in parts])
+            cached = torch.cat([p[1] for p in parts])
+            feats = torch.cat([frozen, _tail_embed(out, cached, start)], dim=1)
+    elif features is None:
         feats = embed_inputs(out, np.concatenate([new_inputs, old_rows(replayed)]))
     else:  # only the augmented copies, if any, still go through the feature layers
         copied = [embed_inputs(out, new_inputs[len(new_feats):])] if copies else []
@@ -643,6 +793,11 @@ def adapt(model, new_inputs, new_labels, old_inputs, old_labels, recipe=None, fe
         opt.zero_grad()
         loss.backward()
         opt.step()
+    if start is not None:
+        _refit_block(out, start, recipe, frozen, cached, target, n_new, rng)
+    if recipe.logit_adjust > 0:
+        with torch.no_grad():
+            head.bias += logit_adjustment(y, mass, recipe.logit_adjust)
     out.eval()
     if recipe.recalibrate == 'augmented':
         n = len(new_labels) // (copies + 1)
