@@ -238,6 +238,27 @@ CNN_ADAPT_STEPS = 800
 #: against 0.027 kept (raw 0.019), after 20 examples 0.021 either way (T 0.383 refitted to
 #: 0.383), the same accuracy at every step.
 CNN_ADAPT_RECALIBRATE = 'augmented'
+# Two options measured and left off (22 Dec; AdaptRecipe.refit, logit_adjust). On the 4
+# validation folds, seeds 0 / 1 (out/h5/explore.py: bench_vision --validate's folds, seeds
+# and six-object models, its shipped-recipe figures equal to bench_vision's image for
+# image), wrong of 840 at the end / banana wrong after 20 of 120 / the largest drop of an
+# old object (its wrong at the worst step minus before, images of 120 summed over the
+# folds), against 25 / 31, 5 / 8 and 3 / 3 (dice) for the shipped recipe in bench_vision in
+# the same session. Thread CPU of one adaptation (20 new + 820 old, warm, load 0.7): 1.37 s
+# shipped. The last block refitted with the output layer after its 800 steps: every
+# example each step, 5 steps at 1e-3 26 / 32, 5 / 8, 2 / 2 but 2.33 s; 3 at 2e-3 26 / 33,
+# 5 / 8, 5 / 4 (1.91 s); 2 at 3e-3 115 / 228 (Adam's first steps move every weight by the
+# rate); 25 steps on batches of 128 (every new example, old ones at random) at 1e-3 25 /
+# 32, 5 / 8, 2 / 4 (2.17 s), 3e-3 29 / 36, 4 / 10, 4 / 5, 1e-2 38 / 44, 6 / 9, 9 / 12; 50 on
+# batches of 64 at 1e-3 28, 4, 4 (seed 0); its batch-norm scale and shift only, 100 steps at
+# 1e-2 27 / 31, 5 / 8, 4 / 3 (1.86 s), 30 at 3e-2 40 / 45. The more the block moved, the
+# more dice views the banana's tripod took. The logit adjustment (no cost): tau 0.1 24 / 31,
+# 5 / 8, 2 / 3 (bench_vision: the same), 0.15 26 / 31, 5 / 8, 2 / 3, 0.2 29 / 30, 5 / 8,
+# 2 / 2, 0.3 29 / 30, 6 / 8, 2 / 2, 0.5 30 / 32, 6 / 8, 4 / 5, 1 43 (seed 0); with the block
+# (5 steps) and tau 0.1 26 / 31, 6 / 9, 3 / 3. It moves the tripod-pinch boundary as a
+# whole, so dice views come back as spoon views go (tau 0.3, at the end: dice 8 / 5, spoon
+# 11 / 14 against 10 / 8 and 6 / 11). Seed 2 (bench_vision): tau 0.1 27, 5, 1 against 26, 5,
+# 1: over three seeds 82 wrong at the end either way.
 
 
 def adapt_recipe_for(architecture, seed=0):
