@@ -375,11 +375,21 @@ def _as_tensor(x):
     return torch.as_tensor(np.asarray(x, np.float32))
 
 
-def fit(model, inputs, labels, recipe, progress=None):
-    """Train `model` in place on preprocessed inputs (N, C, 60, 80); return loss history."""
+def fit(model, inputs, labels, recipe, progress=None, rows=None):
+    """Train `model` in place on preprocessed inputs (N, C, 60, 80); return loss history.
+
+    rows: the indices of the examples to train on (None: all of them), read from `inputs`
+    a batch at a time, so a caller's training split costs no copy of its inputs; the
+    batches, and so the model, are those of fit(inputs[rows], labels[rows]).
+    """
     x = _as_tensor(inputs)
     y = torch.as_tensor(np.asarray(labels, np.int64))
-    if len(x) == 0:
+    if rows is None:
+        rows = torch.arange(len(y))
+    else:
+        rows = torch.as_tensor(np.asarray(rows, np.int64))
+        y = y[rows]
+    if len(y) == 0:
         raise ValueError('no training examples')
     torch.manual_seed(recipe.seed)
     gen = torch.Generator().manual_seed(recipe.seed)
@@ -391,7 +401,7 @@ def fit(model, inputs, labels, recipe, progress=None):
                   {'params': [p for p in model.parameters() if id(p) not in own]}]
         max_lr = [recipe.lr * recipe.feature_lr, recipe.lr]
     opt = torch.optim.AdamW(params, lr=recipe.lr, weight_decay=recipe.weight_decay)
-    steps_per_epoch = max(1, math.ceil(len(x) / recipe.batch_size))
+    steps_per_epoch = max(1, math.ceil(len(y) / recipe.batch_size))
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=max_lr, total_steps=recipe.epochs * steps_per_epoch, pct_start=0.2)
     # Class weights (recipe.class_weights) balance the loss over the grasps present.
@@ -408,13 +418,13 @@ def fit(model, inputs, labels, recipe, progress=None):
     history = []
     model.train()
     for epoch in range(recipe.epochs):
-        perm = torch.randperm(len(x), generator=gen)
+        perm = torch.randperm(len(y), generator=gen)
         total = 0.0
         for b in range(steps_per_epoch):
             idx = perm[b * recipe.batch_size:(b + 1) * recipe.batch_size]
-            if len(idx) < 2 and len(x) >= 2:
+            if len(idx) < 2 and len(y) >= 2:
                 continue
-            xb = x[idx]
+            xb = x[rows[idx]]
             if recipe.augment:
                 xb = augment_batch(xb, gen)
             loss = loss_fn(model(xb.contiguous(memory_format=fmt)), y[idx])
@@ -425,7 +435,7 @@ def fit(model, inputs, labels, recipe, progress=None):
             opt.step()
             sched.step()
             total += loss.item() * len(idx)
-        history.append(total / len(x))
+        history.append(total / len(y))
         if progress is not None:
             progress(epoch + 1, recipe.epochs, history[-1])
     model.to(memory_format=torch.contiguous_format)
@@ -437,12 +447,40 @@ def _has_conv(model):
     return any(isinstance(m, nn.Conv2d) for m in model.modules())
 
 
+#: Examples that evaluate() and calibrate() run through the network at once (with the mirror
+#: view, twice as many images). At 256 the activations of one batch took about 150 MB, more
+#: than the training batches; 64 gives the same logits to the bit, for about 40 MB.
+EVAL_BATCH = 64
+
+
+class _Rows:
+    """Some rows of an array, read a slice at a time (len() and slices only).
+
+    What posteriors_of and logits_of read a batch from, so the held-out split of a training
+    run is predicted without a copy of its inputs.
+    """
+
+    def __init__(self, array, rows):
+        self.array, self.rows = array, np.asarray(rows, np.int64)
+
+    def __len__(self):
+        return len(self.rows)
+
+    def __getitem__(self, part):
+        return np.asarray(self.array[self.rows[part]], np.float32)
+
+
+def _batches(inputs):
+    """Return inputs as posteriors_of and logits_of read them (an array, or _Rows)."""
+    return inputs if isinstance(inputs, _Rows) else np.asarray(inputs, np.float32)
+
+
 def evaluate(model, inputs, labels):
     """Return held-out metrics: accuracy, per-class accuracy, confusion matrix, mean p(true)."""
     labels = np.asarray(labels, np.int64)
     if len(labels) == 0:
         return metrics_of(np.zeros((0, len(GRASPS))), labels)
-    return metrics_of(posteriors_of(model, np.asarray(inputs, np.float32)), labels)
+    return metrics_of(posteriors_of(model, _batches(inputs), EVAL_BATCH), labels)
 
 
 def metrics_of(post, labels):
@@ -475,7 +513,7 @@ def calibrate(model, inputs, labels, source):
     {'temperature', 'source', 'n', 'ece_before', 'ece_after'} (ECE on these examples).
     """
     labels = np.asarray(labels, np.int64)
-    views = logits_of(model, np.asarray(inputs, np.float32))
+    views = logits_of(model, _batches(inputs), EVAL_BATCH)
     old = float(getattr(model, 'temperature', 1.0))
     t = fit_temperature(views, labels) if len(labels) else old
     model.temperature = t
@@ -521,13 +559,14 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
     torch.manual_seed(recipe.seed)
     model = build_model(recipe.architecture, inputs.shape[1])
     initialised = start_features(model, init_for(recipe.init, inputs.shape[1]))
-    history = fit(model, inputs[train_idx], labels[train_idx], recipe, progress)
+    history = fit(model, inputs, labels, recipe, progress, rows=train_idx)
+    held = _Rows(inputs, test_idx)  # the held-out split, read a batch at a time
     if len(test_idx):
-        cal = calibrate(model, inputs[test_idx], labels[test_idx], 'held-out split')
+        cal = calibrate(model, held, labels[test_idx], 'held-out split')
     else:  # nothing held out: new placements and lighting of the training images
         cal = calibrate(model, augmented_views(inputs, 2, recipe.seed + 1),
                         np.tile(labels, 2), 'augmented training views')
-    metrics = evaluate(model, inputs[test_idx], labels[test_idx])
+    metrics = evaluate(model, held, labels[test_idx])
     metrics['calibration'] = cal
     metrics.update({'protocol': 'default', 'recipe': asdict(recipe),
                     'n_train': int(len(train_idx)), 'n_test': int(len(test_idx)),
@@ -556,7 +595,7 @@ def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
         torch.manual_seed(fold_recipe.seed)
         model = build_model(recipe.architecture, inputs.shape[1])
         start_features(model, init_for(recipe.init, inputs.shape[1]))
-        fit(model, inputs[tr], labels[tr], fold_recipe, fold_progress)
+        fit(model, inputs, labels, fold_recipe, fold_progress, rows=tr)
         val = evaluate(model, inputs[va], labels[va])['accuracy']
         fold_scores.append(val)
         if best is None or val > best[0]:
