@@ -147,8 +147,7 @@ class GestureNode(Node):
                 return
             rows = data.reshape(-1, n_ch)
             if self._routine is not None:
-                good = rows[np.all(np.isfinite(rows), axis=1)]
-                self._routine.feed(good)
+                self._routine.feed(rows, msg.sequence)
                 if self._routine.done:
                     self._routine_done.set()
             if not self.model.fitted:

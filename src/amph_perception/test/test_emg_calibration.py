@@ -23,6 +23,39 @@ def test_routine_prompts_and_collects_after_settling():
     assert len(prompts) == 3 and 'FIST' in prompts[1]
 
 
+def test_lost_samples_count_as_time_and_repeats_are_dropped():
+    # Packets of 5 samples numbered as a stream numbers them; one packet in the rest hold is
+    # lost, one in the fist hold sent twice, one NaN row in the fist hold: the fist recording
+    # still holds exactly the samples of the fist's hold time (none of the rest's).
+    rt = CalibrationRoutine(('rest', 'fist'), hold_s=1.0, settle_s=0.5)
+    src = SyntheticSource('rest:1.5,fist:1.5', seed=2, loop=False)
+    samples = src.read(600).copy()
+    samples[450, 3] = np.nan
+    for start in range(0, 600, 5):
+        if start == 200:
+            continue                                   # lost
+        rt.feed(samples[start:start + 5], sequence=1000 + start)
+        if start == 420:
+            rt.feed(samples[start:start + 5], sequence=1000 + start)   # repeated
+    assert rt.done and rt.lost == 5
+    assert len(rt.data['rest']) == 195
+    want = np.delete(samples[400:600], 50, axis=0)    # the NaN row is time, not data
+    assert np.array_equal(rt.data['fist'], want)
+    # Without sequence numbers the loss shifts the fist recording by a packet.
+    old = CalibrationRoutine(('rest', 'fist'), hold_s=1.0, settle_s=0.5)
+    for start in range(0, 600, 5):
+        if start != 200:
+            old.feed(samples[start:start + 5])
+    assert not old.done
+    # A routine that recorded under half a hold of a gesture is refused, with a reason.
+    gappy = CalibrationRoutine(('rest', 'fist'), hold_s=1.0, settle_s=0.5)
+    gappy.feed(samples[:5], sequence=0)
+    gappy.feed(samples[595:600], sequence=595)
+    assert gappy.done and gappy.lost == 590
+    with pytest.raises(ValueError, match='too few samples'):
+        gappy.apply(GestureModel())
+
+
 def test_full_calibration_from_scratch_learns_the_wearer():
     script = 'rest:1.5,fist:1.5,spread:1.5,wave_in:1.5,wave_out:1.5'
     rt = CalibrationRoutine(hold_s=1.0, settle_s=0.5)

@@ -210,7 +210,10 @@ def test_without_a_model_a_full_calibration_makes_one(harness, tmp_path):
                                                  seconds_per_gesture=1.0))
     assert wait_for(lambda: node._routine is not None, 5.0)
     assert wait_for(lambda: harness.raw.get_subscription_count() >= 1, 5.0)
-    src = SyntheticSource('rest:1.3,fist:1.3,spread:1.3,rest:1.0', seed=9, loop=False)
+    # Each gesture's data starts half a settle time (0.15 s) before the routine's segment
+    # for it (0.3 s settle + 1.0 s hold), so up to 0.15 s of best-effort packets lost before
+    # the node matched the publisher leave every hold window on its own gesture.
+    src = SyntheticSource('rest:1.45,fist:1.3,spread:1.3,rest:1.0', seed=9, loop=False)
     seq = 0
     while not future.done() and not src.finished:
         rows = src.read(5)

@@ -2,7 +2,9 @@
 
 For every gesture in turn the wearer is prompted, gets `settle_s` seconds to get into
 the gesture (discarded), then holds it for `hold_s` seconds while samples are collected.
-Prompts go to `prompt(text)` (the node logs them). Feed samples with `feed(rows)`; when
+Prompts go to `prompt(text)` (the node logs them). Feed samples with `feed(rows)` (with the
+stream's sequence number of the first row, so samples the stream lost count as time that
+passed and never shift later samples into the next gesture's recording); when
 `done`, `data` maps gesture -> (samples, channels) and `apply(model)` refits the model
 (or, with realign_only, re-aligns it from the first active gesture).
 """
@@ -10,6 +12,9 @@ Prompts go to `prompt(text)` (the node logs them). Feed samples with `feed(rows)
 import numpy as np
 
 DEFAULT_GESTURES = ('rest', 'fist', 'spread', 'wave_in', 'wave_out')
+#: apply() refuses a routine in which a gesture recorded under this share of its hold samples
+#: (lost packets and non-finite rows are time held, not recorded).
+MIN_RECORDED = 0.5
 
 
 class CalibrationRoutine:
@@ -40,6 +45,8 @@ class CalibrationRoutine:
         self._index = 0
         self._seen = 0
         self._rows = []
+        self._next = None    # the sequence number the next sample should have
+        self.lost = 0        # samples the stream lost while the routine ran
         self.prompt(self._instruction())
 
     def _instruction(self):
@@ -59,29 +66,61 @@ class CalibrationRoutine:
         per = self.settle + self.hold
         return min(1.0, (self._index * per + self._seen) / (len(self.gestures) * per))
 
-    def feed(self, rows):
-        """Take (n, channels) samples of the live stream."""
-        rows = np.asarray(rows, dtype=float)
+    def feed(self, rows, sequence=None):
+        """Take (n, channels) samples of the live stream.
+
+        sequence: the stream's number of the first row (EmgSamples.sequence), or None. A
+        jump ahead is samples the stream lost: they count as time held (recording nothing),
+        so the wearer's later samples stay in the gesture they were prompted for; rows
+        numbered before the next expected one (a repeat) are dropped. A row that is not
+        finite is time held too, but not recorded.
+        """
+        rows = np.asarray(rows, dtype=float).reshape(len(rows), -1)
+        if sequence is not None:
+            sequence = int(sequence)
+            if self._next is not None and sequence < self._next:
+                rows, sequence = rows[self._next - sequence:], self._next
+            elif self._next is not None and sequence > self._next:
+                self.lost += sequence - self._next
+                for _ in range(min(sequence - self._next, self._remaining())):
+                    self._tick(None)
+            self._next = sequence + len(rows)
         for row in rows:
             if self.done:
                 return
-            if self._seen >= self.settle:
-                self._rows.append(row)
-            self._seen += 1
-            if self._seen >= self.settle + self.hold:
-                gesture = self.gestures[self._index]
-                self.data[gesture] = np.array(self._rows)
-                self._rows, self._seen = [], 0
-                self._index += 1
-                if self.done:
-                    self.prompt('calibration: relax, recording complete')
-                else:
-                    self.prompt(self._instruction())
+            self._tick(row if np.all(np.isfinite(row)) else None)
+
+    def _remaining(self):
+        """Return how many samples the routine still takes."""
+        per = self.settle + self.hold
+        return max(0, (len(self.gestures) - self._index) * per - self._seen)
+
+    def _tick(self, row):
+        """Advance the routine by one sample, recording `row` if given and holding."""
+        if self.done:
+            return
+        if self._seen >= self.settle and row is not None:
+            self._rows.append(row)
+        self._seen += 1
+        if self._seen >= self.settle + self.hold:
+            gesture = self.gestures[self._index]
+            self.data[gesture] = np.array(self._rows)
+            self._rows, self._seen = [], 0
+            self._index += 1
+            if self.done:
+                self.prompt('calibration: relax, recording complete')
+            else:
+                self.prompt(self._instruction())
 
     def apply(self, model):
         """Refit or re-align `model` from the recorded data; return (accuracy, text)."""
         if not self.done:
             raise RuntimeError('calibration is not complete')
+        short = [f'{g} {len(d)} of {self.hold}' for g, d in self.data.items()
+                 if len(d) < MIN_RECORDED * self.hold]
+        if short:
+            raise ValueError(f'too few samples arrived ({", ".join(short)}: the stream lost '
+                             f'or garbled the rest): calibrate again')
         if self.realign_only:
             info = model.realign(self.data)
             acc = model.accuracy(self.data)
