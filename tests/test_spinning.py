@@ -54,6 +54,42 @@ def test_stop_waits_for_a_running_callback_of_a_multithreaded_executor():
         rclpy.try_shutdown(context=context)
 
 
+def test_stop_leaves_no_submitted_handler_to_start_after_shutdown(capfd):
+    # A MultiThreadedExecutor hands each ready callback to its thread pool; until a worker
+    # starts it, it is not work in flight. Each start is delayed 0.2 s here, so stop() comes
+    # between the hand-over and the start: started after executor.shutdown() the handler
+    # triggers the destroyed guard condition ("never retrieved": InvalidHandle), which the
+    # gesture node's test printed about one run in three.
+    import gc
+    context = Context()
+    rclpy.init(context=context)
+    node = _node(context, 'late_handlers')
+    calls = []
+    node.create_timer(0.05, lambda: calls.append(1))
+    executor = MultiThreadedExecutor(num_threads=2, context=context)
+    pool_submit, handed = executor._executor.submit, threading.Event()
+
+    def late_submit(fn, *args, **kwargs):
+        def late():
+            time.sleep(0.2)
+            return fn(*args, **kwargs)
+        handed.set()
+        return pool_submit(late)
+    executor._executor.submit = late_submit
+    executor.add_node(node)
+    spinner = ExecutorThread(executor).start()
+    try:
+        assert handed.wait(5.0)
+        assert spinner.stop(timeout=5.0)
+        node.destroy_node()
+        time.sleep(0.4)                  # a handler left to start would have run by now
+        del executor, spinner
+        gc.collect()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert 'never retrieved' not in capfd.readouterr().err
+
+
 def test_spins_until_stopped_and_ends_when_the_context_is_shut_down_elsewhere():
     context = Context()
     rclpy.init(context=context)

@@ -60,8 +60,12 @@ class ExecutorThread:
         tracker = getattr(self.executor, '_work_tracker', None)    # see the module doc
         if tracker is not None:
             stopped = tracker.wait(timeout) and stopped
-        self.executor.shutdown(timeout_sec=timeout)
+        # A MultiThreadedExecutor's handlers wait in its thread pool before they count as
+        # work: one that started after shutdown() would trigger the executor's destroyed
+        # guard condition ("never retrieved" InvalidHandle). Cancel those, wait for the rest,
+        # and only then shut the executor down.
         pool = getattr(self.executor, '_executor', None)  # MultiThreadedExecutor's workers
         if pool is not None and hasattr(pool, 'shutdown'):
-            pool.shutdown(wait=True)
+            pool.shutdown(wait=True, cancel_futures=True)
+        self.executor.shutdown(timeout_sec=timeout)
         return stopped
