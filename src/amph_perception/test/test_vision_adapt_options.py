@@ -131,23 +131,6 @@ def test_logit_adjustment_of_a_balanced_set_is_zero():
     assert shift[0] == pytest.approx(-2 * math.log(1.5)) and shift[2] == 0
 
 
-@pytest.mark.parametrize('field, value, words', [
-    ('refit', 'all', 'refit must be one of head, last_block, last_block_bn'),
-    ('block_steps', 0, 'block_steps must be a whole number >= 1'),
-    ('block_batch', 2.5, 'block_batch must be a whole number >= 1'),
-    ('block_lr', 0.0, 'block_lr must be a finite number > 0'),
-    ('logit_adjust', -0.5, 'logit_adjust must be a finite number >= 0'),
-    ('logit_adjust', float('inf'), 'logit_adjust must be a finite number >= 0'),
-])
-def test_the_new_options_refuse_bad_values(field, value, words):
-    recipe = AdaptRecipe(**{field: value})
-    with pytest.raises(ValueError, match=words):
-        recipe.check()
-    x = np.zeros((2, 6, 60, 80), np.float32)
-    with pytest.raises(ValueError, match=words):  # before any work
-        adapt(None, x, [0, 1], x, [0, 1], recipe)
-
-
 def test_the_options_are_off_by_default():
     for recipe in (AdaptRecipe(), trainer.adapt_recipe_for('cnn'),
                    trainer.adapt_recipe_for('paper_mlp')):

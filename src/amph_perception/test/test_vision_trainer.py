@@ -200,6 +200,12 @@ def test_adaptation_can_weigh_the_new_examples_as_a_class_of_their_own():
     ('new_group', 'yes', 'new_group must be True or False'),
     ('recalibrate', 'yes', 'recalibrate must be one of off, augmented'),
     ('recalibrate_max', 0, 'recalibrate_max must be a whole number >= 1'),
+    ('refit', 'all', 'refit must be one of head, last_block, last_block_bn'),
+    ('block_steps', 0, 'block_steps must be a whole number >= 1'),
+    ('block_batch', 2.5, 'block_batch must be a whole number >= 1'),
+    ('block_lr', 0.0, 'block_lr must be a finite number > 0'),
+    ('logit_adjust', -0.5, 'logit_adjust must be a finite number >= 0'),
+    ('logit_adjust', float('inf'), 'logit_adjust must be a finite number >= 0'),
 ])
 def test_adaptation_refuses_a_bad_recipe(field, value, words):
     recipe = AdaptRecipe(**{field: value})
