@@ -98,15 +98,39 @@ class GraspCNN(nn.Module):
 
     def embed(self, x):
         """Return what the output layer sees (N, 20 * width + 2 * in_channels, + 2 * width)."""
+        outs, _ = self.embed_until(x, len(self.features))
+        return torch.cat(outs, dim=1)
+
+    def embed_until(self, x, start):
+        """Run the layers before features[start]; return (their taps, the next input).
+
+        The taps are what the output layer sees of those layers, a list of (N, k) tensors in
+        embed's order. embed_until(x, s) then embed_from(f, s) gives embed(x)'s parts, so a
+        caller can run the layers before s once and the rest many times (fast adaptation's
+        block refit).
+        """
         outs = list(_mean_std(x))
         f = x
-        for i, layer in enumerate(self.features):
-            f = layer(f)
-            if i in self._taps:
-                # The maximum by max pooling: the same values as amax, and its backward
-                # pass routes each gradient to one position (6x faster than amax's here).
-                outs += [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
-        return torch.cat(outs, dim=1)
+        for i in range(start):
+            f = self.features[i](f)
+            outs += self._tap(i, f)
+        return outs, f
+
+    def embed_from(self, f, start):
+        """Run features[start:] on `f`; return what the output layer sees of them (a list)."""
+        outs = []
+        for i in range(start, len(self.features)):
+            f = self.features[i](f)
+            outs += self._tap(i, f)
+        return outs
+
+    def _tap(self, i, f):
+        """Return the statistics the output layer takes of features[i]'s output, if any."""
+        if i not in self._taps:
+            return []
+        # The maximum by max pooling: the same values as amax, and its backward pass routes
+        # each gradient to one position (6x faster than amax's here).
+        return [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
 
     def forward(self, x):
         """Return logits (N, 6) of a batch (N, in_channels, 60, 80)."""

@@ -24,7 +24,7 @@ from torch import nn
 from amph_perception.vision.calibration import (expected_calibration_error, fit_temperature,
                                                 posteriors_from_logits)
 from amph_perception.vision.classifier import embed_views, logits_of, posteriors_of
-from amph_perception.vision.models import _mean_std, build_model
+from amph_perception.vision.models import build_model
 from amph_perception.vision.pretrain import init_for, start_features
 
 
@@ -657,26 +657,16 @@ def _block_start(model, refit):
 def _frozen_embed(model, x, start):
     """Return (what the output layer sees from before `start`, the activation at `start`).
 
-    GraspCNN.embed split at model.features[start]: the colour statistics and the taps before
-    it, and the input of that layer; _tail_embed gives the rest.
+    GraspCNN.embed split at model.features[start] (GraspCNN.embed_until); _tail_embed gives
+    the rest.
     """
-    outs = list(_mean_std(x))
-    f = x
-    for i in range(start):
-        f = model.features[i](f)
-        if i in model._taps:
-            outs += [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
+    outs, f = model.embed_until(x, start)
     return torch.cat(outs, dim=1), f
 
 
 def _tail_embed(model, f, start):
     """Return the output layer's inputs from model.features[start:] run on `f`."""
-    outs = []
-    for i in range(start, len(model.features)):
-        f = model.features[i](f)
-        if i in model._taps:
-            outs += [f.mean(dim=(2, 3)), nn.functional.adaptive_max_pool2d(f, 1).flatten(1)]
-    return torch.cat(outs, dim=1)
+    return torch.cat(model.embed_from(f, start), dim=1)
 
 
 def logit_adjustment(labels, mass, tau):
