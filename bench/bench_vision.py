@@ -40,6 +40,13 @@ for the CNN), and --tag T names the validation file vision_validate_T.json:
 
     python bench/bench_vision.py --data D --validate 4 --arch cnn@scratch cnn --tag shapes
 
+--steps-by full makes each step's model a FULL retrain (train_default, the recipe and seed of
+the six-object model, nothing held out) on everything so far, the six objects and the new
+examples shown, instead of a fast adaptation of the last (--steps-by adapt, the default); the
+last step, on every image, is then also the full retrain at the end. With --validate it
+prints and records ('summary') the wrong images summed over the folds at the end, at the
+worst step, the new object's after the first step and the largest rise of an old object's.
+
 --colour-jitter X trains with trainer.COLOUR_JITTER = X (the per-colour lighting jitter), to
 measure it against the default in separate runs with the same folds and seed.
 """
@@ -59,6 +66,8 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from benchlib import machine, save_figure, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
+#: How each step's model is made (--steps-by): a fast adaptation, or a full retrain.
+STEPS_BY = ('adapt', 'full')
 #: Sidecars of the held-out images (filled by get_data), for the montage of wrong ones.
 TEST_METAS = []
 # The paper's figures (Esponda & Howard 2018): p(desired grasp) before / after 20 / after 120.
@@ -151,12 +160,18 @@ def calibration_report(model, xt, yt, threshold=0.6):
     return out
 
 
-def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_lr=None):
+def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_lr=None,
+               steps_by='adapt'):
     """Train on six objects, add the new object `step` at a time; return the curve.
 
     `arch` may name the features' start: 'cnn@shapes' (Recipe.init). `epochs` and
-    `feature_lr`: the recipe's for both trainings (None: the recipe's own).
+    `feature_lr`: the recipe's for both trainings (None: the recipe's own). `steps_by`:
+    each step's model is a fast adaptation of the previous one ('adapt') or a full retrain
+    on everything so far ('full', the same recipe and seed as the six-object model); with
+    'full' the last step, on every image, is also the full retrain at the end.
     """
+    if steps_by not in STEPS_BY:
+        raise ValueError(f'steps_by {steps_by!r} is not one of {STEPS_BY}')
     import torch
 
     from amph_perception.vision.trainer import (adapt, adapt_recipe_for, recipe_for,
@@ -172,21 +187,28 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_
         recipe.epochs = epochs
     if feature_lr is not None:
         recipe.feature_lr = feature_lr
+
+    def retrain(inputs, labels):
+        if arch == 'paper_mlp':
+            return train_paper(inputs, labels, recipe).model
+        return train_default(inputs, labels, recipe, holdout=0).model
     t0 = time.perf_counter()
-    if arch == 'paper_mlp':
-        model = train_paper(x[base_mask], y[base_mask], recipe).model
-    else:
-        model = train_default(x[base_mask], y[base_mask], recipe, holdout=0).model
+    model = retrain(x[base_mask], y[base_mask])
     base_s = time.perf_counter() - t0
     steps = [{'new_examples': 0, 'objects': per_object(model, xt, yt, objt),
               'calibration': calibration_report(model, xt, yt)}]
     old_x, old_y = x[base_mask], y[base_mask]
-    adapt_times = []
+    adapt_times, step_cpu = [], []
     for k in range(step, len(new_idx) + 1, step):
         chunk = new_idx[k - step:k]
-        t0 = time.perf_counter()
-        model = adapt(model, x[chunk], y[chunk], old_x, old_y, adapt_recipe_for(arch, seed + k))
+        t0, c0 = time.perf_counter(), time.process_time()
+        if steps_by == 'adapt':
+            model = adapt(model, x[chunk], y[chunk], old_x, old_y,
+                          adapt_recipe_for(arch, seed + k))
+        else:  # the store so far: the six objects, then the new examples in the order shown
+            model = retrain(np.concatenate([old_x, x[chunk]]), np.concatenate([old_y, y[chunk]]))
         adapt_times.append(time.perf_counter() - t0)
+        step_cpu.append(time.process_time() - c0)
         old_x = np.concatenate([old_x, x[chunk]])
         old_y = np.concatenate([old_y, y[chunk]])
         steps.append({'new_examples': k, 'objects': per_object(model, xt, yt, objt),
@@ -195,16 +217,17 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_
             f'{o[:8]} {v["correct"]:.2f}' for o, v in steps[-1]['objects'].items()
             if o != '_all'), flush=True)
     # For comparison: a FULL retrain on everything (what the trainer does on request).
-    t0 = time.perf_counter()
-    if arch == 'paper_mlp':
-        full = train_paper(x, y, recipe).model
+    if steps_by == 'full' and len(old_y) == len(y):  # the last step was that retrain
+        full, full_s = model, adapt_times[-1]
     else:
-        full = train_default(x, y, recipe, holdout=0).model
-    full_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        full = retrain(x, y)
+        full_s = time.perf_counter() - t0
     full_eval = per_object(full, xt, yt, objt)
     print(f'  {arch}: full retrain on all: ' + ' '.join(
         f'{o[:8]} {v["correct"]:.2f}' for o, v in full_eval.items() if o != '_all'), flush=True)
-    return {'base_train_s': base_s, 'adapt_s': adapt_times, 'steps': steps,
+    return {'base_train_s': base_s, 'adapt_s': adapt_times, 'step_cpu_s': step_cpu,
+            'steps_by': steps_by, 'steps': steps,
             'full_retrain_at_end': {'objects': full_eval, 'train_s': full_s,
                                     'calibration': calibration_report(full, xt, yt)}}
 
@@ -271,6 +294,8 @@ def validate(args, specs, objects, inputs, y_all):
         x_all = inputs[spec]
         totals = {key: {} for key in ('before', 'end', 'worst', 'full')}
         wrong_images = []
+        by_step = {}  # new examples -> {object: wrong, summed over the folds}
+        step_s = []  # each fold's step times (wall, CPU of the process), seconds
         for k in range(args.validate):
             train = np.flatnonzero(fold_of != k)
             train = train[np.random.default_rng(args.seed + k).permutation(len(train))]
@@ -278,7 +303,7 @@ def validate(args, specs, objects, inputs, y_all):
             print(f'{spec}: validation fold {k + 1}/{args.validate}', flush=True)
             curve = experiment(arch, x_all[train], y_all[train], objs[train], x_all[val],
                                y_all[val], objs[val], args.step, args.seed, args.epochs,
-                               args.feature_lr)
+                               args.feature_lr, args.steps_by)
             steps = [s['objects'] for s in curve['steps']]
             # Every wrong validation image, as an index into the pool (load order).
             evals = [(f'+{s["new_examples"]}', s['objects']) for s in curve['steps']]
@@ -287,20 +312,58 @@ def validate(args, specs, objects, inputs, y_all):
                 for obj in sorted(set(objs)):
                     wrong_images.extend(dict(w, index=int(val[w['index']]), fold=k, when=when,
                                              object=obj) for w in ev[obj]['wrong_images'])
+            step_s.append({'base_s': curve['base_train_s'], 'wall_s': curve['adapt_s'],
+                           'cpu_s': curve['step_cpu_s']})
+            for s in curve['steps']:
+                row = by_step.setdefault(s['new_examples'], {})
+                for obj in sorted(set(objs)):
+                    row[obj] = row.get(obj, 0) + s['objects'][obj]['wrong']
             for obj in sorted(set(objs)):
                 wrong = {'before': steps[0][obj]['wrong'], 'end': steps[-1][obj]['wrong'],
                          'worst': max(s[obj]['wrong'] for s in steps),
                          'full': curve['full_retrain_at_end']['objects'][obj]['wrong']}
                 for key, n in wrong.items():
                     totals[key][obj] = totals[key].get(obj, 0) + n
+        summary = validation_summary(by_step, totals)
         out[spec] = dict(totals, n_per_object={o: int((objs == o).sum()) for o in set(objs)},
-                         wrong_images=wrong_images)
+                         wrong_images=wrong_images, by_step=by_step, summary=summary,
+                         steps_by=args.steps_by, step_s=step_s)
         print(f'\n{spec}: wrong validation images per object, summed over '
               f'{args.validate} folds (before / end / worst step / full retrain)')
         for obj in sorted(set(objs)):
             print(f'  {obj:18s} ' + ' / '.join(f'{totals[key][obj]:3d}' for key in totals)
                   + f'   of {out[spec]["n_per_object"][obj]}')
+        drop = summary['largest_drop']
+        print(f'  steps by {args.steps_by}: {summary["end"]} wrong of {len(objs)} at the end, '
+              f'{summary["worst_step"]} at the worst step (+{summary["worst_step_at"]}), '
+              f'{summary["full"]} after the full retrain; {NEW_OBJECT} '
+              f'{summary["new_after_first"]} wrong after +{summary["first_step"]}; largest drop '
+              f'of an old object {drop["images"]} images ({drop["object"]}, '
+              f'+{drop["at"]})')
     return out
+
+
+def validation_summary(by_step, totals):
+    """Return the fold sums of a validation run: wrong at the end, at the worst step, etc.
+
+    `by_step` maps each step (new examples so far) to {object: wrong, summed over the folds};
+    the worst step is the one with the most wrong after the first new examples; an old
+    object's drop is its most wrong at any step less its wrong before the new object.
+    """
+    ks = sorted(by_step)
+    step_sum = {k: sum(by_step[k].values()) for k in ks}
+    worst_at = max(ks[1:] or ks, key=lambda k: (step_sum[k], k))  # once the new one is shown
+    first = next((k for k in ks if k > 0), ks[-1])
+    drops = {}
+    for obj in by_step[ks[0]]:
+        if obj != NEW_OBJECT:
+            at = max(ks, key=lambda k: (by_step[k][obj], -k))
+            drops[obj] = {'images': by_step[at][obj] - by_step[ks[0]][obj], 'at': at}
+    worst_obj = max(sorted(drops), key=lambda o: drops[o]['images'])
+    return {'end': step_sum[ks[-1]], 'worst_step': step_sum[worst_at], 'worst_step_at': worst_at,
+            'full': sum(totals['full'].values()), 'first_step': first,
+            'new_after_first': by_step[first].get(NEW_OBJECT, 0),
+            'drops': drops, 'largest_drop': dict(drops[worst_obj], object=worst_obj)}
 
 
 def _peak_rss_mb():
@@ -556,6 +619,9 @@ def main(argv=None):
                         help='AdaptRecipe.block_batch')
     parser.add_argument('--adapt-logit-adjust', type=float, default=None, metavar='TAU',
                         help='AdaptRecipe.logit_adjust (bias - TAU * log of the class shares)')
+    parser.add_argument('--steps-by', choices=STEPS_BY, default='adapt',
+                        help='each step\'s model: a fast adaptation of the last (default) or '
+                        'a full retrain on everything so far')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)
@@ -610,6 +676,7 @@ def main(argv=None):
         result['machine']['load_average_at_end'] = os.getloadavg()
         name = f'vision_validate_{args.tag}.json' if args.tag else 'vision_validate.json'
         result.update(epochs=args.epochs, feature_lr=args.feature_lr, backbone=args.backbone,
+                      steps_by=args.steps_by,
                       adapt_new_weight=args.adapt_new_weight, adapt_options=adapt_options)
         write_json(result, os.path.join(os.path.dirname(args.out), name))
         return 0
@@ -635,7 +702,8 @@ def main(argv=None):
         print(f'{spec}: adaptation experiment', flush=True)
         px, pxt = inputs[prep or PREPROCESSING]
         result['models'][spec] = experiment(arch, px, y, objs, pxt, yt, objt, args.step,
-                                            args.seed, args.epochs, args.feature_lr)
+                                            args.seed, args.epochs, args.feature_lr,
+                                            args.steps_by)
         result['models'][spec]['preprocessing'] = prep or PREPROCESSING
     # One file per run: two runs at once must not share (and delete) each other's inputs.
     npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{os.getpid()}.npz')
@@ -743,7 +811,9 @@ def print_table(result):
             print(f'  {"":9s} inference without the mirror view (batch of 1, not 2): '
                   f'{nf["median_ms"]:.2f} ms/frame (thread CPU {nf["cpu_median_ms"]:.2f}) '
                   f'against {inf["median_ms"]:.2f} (thread CPU {inf["cpu_median_ms"]:.2f})')
-        print(f'  {"":9s} adaptation steps in the experiment: '
+        steps_by = result['models'][arch].get('steps_by', 'adapt')
+        print(f'  {"":9s} {"full-retrain" if steps_by == "full" else "adaptation"} steps in '
+              f'the experiment: '
               + ', '.join(f'{t:.2f}' for t in result['models'][arch]['adapt_s']) + ' s')
     for arch, curve in result['models'].items():
         rows = [(f'+{s["new_examples"]}', s.get('calibration')) for s in curve['steps']]
