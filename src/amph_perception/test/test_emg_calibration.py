@@ -38,6 +38,7 @@ def test_lost_samples_count_as_time_and_repeats_are_dropped():
         if start == 420:
             rt.feed(samples[start:start + 5], sequence=1000 + start)   # repeated
     assert rt.done and rt.lost == 5
+    rt.feed(np.zeros((0, 8)), sequence=1600)          # an empty packet: nothing happens
     assert len(rt.data['rest']) == 195
     want = np.delete(samples[400:600], 50, axis=0)    # the NaN row is time, not data
     assert np.array_equal(rt.data['fist'], want)
@@ -49,6 +50,7 @@ def test_lost_samples_count_as_time_and_repeats_are_dropped():
     assert not old.done
     # A routine that recorded under half a hold of a gesture is refused, with a reason.
     gappy = CalibrationRoutine(('rest', 'fist'), hold_s=1.0, settle_s=0.5)
+    gappy.feed(np.zeros((0, 8)), sequence=0)           # an empty packet first
     gappy.feed(samples[:5], sequence=0)
     gappy.feed(samples[595:600], sequence=595)
     assert gappy.done and gappy.lost == 590

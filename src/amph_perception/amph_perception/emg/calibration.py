@@ -75,7 +75,7 @@ class CalibrationRoutine:
         numbered before the next expected one (a repeat) are dropped. A row that is not
         finite is time held too, but not recorded.
         """
-        rows = np.asarray(rows, dtype=float).reshape(len(rows), -1)
+        rows = np.asarray(rows, dtype=float)
         if sequence is not None:
             sequence = int(sequence)
             if self._next is not None and sequence < self._next:
