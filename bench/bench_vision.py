@@ -570,6 +570,7 @@ def adapt_overrides(args):
 
 def main(argv=None):
     """Run the benchmark."""
+    from amph_perception.vision.trainer import REFIT
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--data', help='training pool DIR/<grasp>/<id>.png (+ .json object)')
     parser.add_argument('--test', help='held-out views (same layout); default: 25%% of --data')
@@ -609,7 +610,7 @@ def main(argv=None):
                         help='AdaptRecipe.distill')
     parser.add_argument('--adapt-recalibrate', choices=('off', 'augmented'),
                         default=None, help='AdaptRecipe.recalibrate (temperature after adapt)')
-    parser.add_argument('--adapt-refit', choices=('head', 'last_block', 'last_block_bn'),
+    parser.add_argument('--adapt-refit', choices=REFIT,
                         default=None, help='AdaptRecipe.refit (the last block with the layer)')
     parser.add_argument('--adapt-block-steps', type=int, default=None,
                         help='AdaptRecipe.block_steps')

@@ -72,6 +72,9 @@ def main(argv=None):
         print(f'render_dataset: cannot write to {args.out}: {exc.strerror or exc}',
               file=sys.stderr)
         return 1
+    except ValueError as exc:  # a scene no placement satisfies (dataset.MAX_DRAWS)
+        print(f'render_dataset: {exc}', file=sys.stderr)
+        return 1
     finally:
         world.close()
     elapsed = time.monotonic() - start

@@ -271,3 +271,13 @@ def test_help_documents_scenes(capsys):
         render_dataset_cli.main(['--help'])
     out = capsys.readouterr().out
     assert '--scenes' in out and 'old generator' in out
+
+
+def test_a_scene_no_placement_satisfies_is_one_line(capsys, tmp_path, monkeypatch):
+    from amph_sim import dataset
+    monkeypatch.setattr(dataset, 'MIN_VISIBLE', 1.5)   # no placement can show 150 %
+    assert render_dataset_cli.main(['--out', str(tmp_path), '--objects', '062_dice',
+                                    '--per-object', '1', '--width', '40',
+                                    '--height', '30']) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'no plausible placement' in err
