@@ -32,3 +32,15 @@ def test_bad_label_is_refused_in_one_line_and_nothing_is_stored(tmp_path):
     kind, line = intake.take(example('fist', 10, 9))
     assert kind == 'refused' and 'fist' in line and '\n' not in line
     assert len(DatasetStore(str(tmp_path))) == 0 and intake.stored == 0
+
+
+def test_a_refusal_after_a_store_is_logged_not_raised(tmp_path):
+    from rclpy.logging import get_logger
+
+    from amph_perception.vision.ros_convert import log_intake
+    intake = ExampleIntake(DatasetStore(str(tmp_path)))
+    logger = get_logger('test_intake_log_severities')
+    for msg in (example('pinch', 10, 9), example('fist', 11, 9), example('pinch', 10, 9),
+                example('tripod', 12, 9), example('banana', 13, 9)):
+        log_intake(logger, *intake.take(msg))   # rclpy raised on the second severity
+    assert (intake.stored, intake.duplicates) == (2, 1)

@@ -95,5 +95,12 @@ def example_qos(depth):
 
 
 def log_intake(logger, kind, line):
-    """Log an ExampleIntake result: refusals as warnings, the rest as info."""
-    (logger.warning if kind == 'refused' else logger.info)(line)
+    """Log an ExampleIntake result: refusals as warnings, the rest as info.
+
+    Two call sites, not one: rclpy refuses a second severity from the same line of code
+    (ValueError), which killed the recorder and the trainer on a refusal after a store.
+    """
+    if kind == 'refused':
+        logger.warning(line)
+    else:
+        logger.info(line)
