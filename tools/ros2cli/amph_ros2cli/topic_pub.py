@@ -2,7 +2,7 @@
 
 import time
 
-from amph_ros2cli.graph import add_qos_arguments, apply_qos_arguments, cli_node
+from amph_ros2cli.graph import add_qos_arguments, apply_qos_arguments, cli_node, SETTLE_TIME
 from amph_ros2cli.interfaces import get_message
 from amph_ros2cli.yaml_msg import parse_values, set_message_fields
 
@@ -95,7 +95,16 @@ def main(args):
     return 0
 
 
-def _wait_for_subscriptions(pub, wanted, max_wait):
+def _wait_for_subscriptions(pub, wanted, max_wait, settle=SETTLE_TIME):
+    """Wait for `wanted` matching subscriptions, then until their count stops changing.
+
+    ros2cli publishes at the first match. A topic with several subscribers (/hand/command:
+    the hand controller and the simulator) then often reached only the one discovered first,
+    and a best-effort subscriber that had not yet matched the publisher on its own side
+    dropped the message: `--once` lost about one command in five here. So after the first
+    match the count must hold still for `settle` s (a discovery period with the workspace's
+    Fast DDS profile), at most until `max_wait`. Returns an error line or None.
+    """
     start = time.monotonic()
     ticks = 0
     while pub.get_subscription_count() < wanted:
@@ -106,4 +115,14 @@ def _wait_for_subscriptions(pub, wanted, max_wait):
             print(f'Waiting for at least {wanted} matching subscription(s)...', flush=True)
         ticks += 1
         time.sleep(0.1)
+    if wanted == 0:
+        return None
+    count, since = pub.get_subscription_count(), time.monotonic()
+    while time.monotonic() - since < settle:
+        if max_wait is not None and time.monotonic() - start > max_wait:
+            break
+        time.sleep(0.02)
+        now = pub.get_subscription_count()
+        if now != count:
+            count, since = now, time.monotonic()
     return None
