@@ -1,14 +1,16 @@
 """ros2 topic echo: print each message as YAML followed by '---', QoS adapted to publishers."""
 
 import sys
+import time
 
 from amph_ros2cli.graph import add_qos_arguments, apply_qos_arguments, cli_node
-from amph_ros2cli.graph import expand_topic, wait_for_topic_type
+from amph_ros2cli.graph import expand_topic, spin_for, wait_for_topic_type
 from amph_ros2cli.interfaces import get_message
 from amph_ros2cli.yaml_msg import message_to_yaml
 
 DEFAULT_TRUNCATE_LENGTH = 128
 EXPLICIT_TYPE_DISCOVERY_TIME = 1.0   # with TYPE given: only for choosing the QoS
+PUBLISHER_DISCOVERY_TIME = 1.0   # a topic's type may be known from a subscriber first
 TYPE_DISCOVERY_TIME = 5.0     # no daemon: first contact can take a DDS announcement period
 
 
@@ -60,6 +62,21 @@ def choose_qos(node, topic, args):
     return apply_qos_arguments(profile, args)
 
 
+def wait_for_publishers(node, topic, timeout):
+    """Poll up to `timeout` s until `topic` has a known publisher; return their infos.
+
+    The type of a topic is often known from a subscriber (the simulator's on /hand/status)
+    before the publisher was discovered; the QoS chosen then was sensor_data, volatile, and
+    `ros2 topic echo /hand/status --once` never printed the latched status (2 runs in 10 here).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        infos = node.get_publishers_info_by_topic(topic)
+        if infos or time.monotonic() >= deadline:
+            return infos
+        spin_for(node, 0.05)
+
+
 def main(args):
     """Echo until Ctrl-C, the first message (--once) or --timeout."""
     import rclpy
@@ -75,6 +92,7 @@ def main(args):
                 return 'Could not determine the type for the passed topic'
         else:  # a little discovery, so the QoS can match the publishers (latched ones too)
             wait_for_topic_type(node, topic, EXPLICIT_TYPE_DISCOVERY_TIME)
+        wait_for_publishers(node, topic, PUBLISHER_DISCOVERY_TIME)
         msg_type = get_message(type_name)
         truncate = None if args.full_length else args.truncate_length
         received = 0
