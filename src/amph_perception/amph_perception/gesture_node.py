@@ -136,7 +136,8 @@ class GestureNode(Node):
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         n_ch = int(msg.channel_count)
         with self._lock:
-            if abs(float(msg.sample_rate_hz) - self.model.sample_rate_hz) > 1e-3:
+            # `not <=`: a NaN rate fails this too (abs(nan - 200) > 1e-3 is False)
+            if not abs(float(msg.sample_rate_hz) - self.model.sample_rate_hz) <= 1e-3:
                 self._report('rate', f'{msg.sample_rate_hz:g} Hz, the model expects '
                              f'{self.model.sample_rate_hz:g} Hz: skipped')
                 return

@@ -156,6 +156,16 @@ def test_bad_messages_are_skipped_and_silence_never_closes(harness):
     assert 'fist' in [g.name for g in harness.gestures]
 
 
+def test_a_packet_with_a_nan_sample_rate_is_skipped_with_a_reason(harness):
+    node = gesture_node(harness)
+    reports = []
+    node._report = lambda kind, text: reports.append((kind, text))
+    node._on_samples(EmgSamples(sample_rate_hz=float('nan'), channel_count=8, sequence=0,
+                                data=[1.0] * 16))
+    assert [kind for kind, _ in reports] == ['rate'] and 'nan Hz' in reports[0][1]
+    assert node.decoder._next_seq is None          # the decoder never saw the packet
+
+
 def test_calibrate_service_realigns_a_reversed_band(harness):
     node = gesture_node(harness, calibration_settle_s=0.3)
     matched(harness, node)
