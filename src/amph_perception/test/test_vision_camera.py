@@ -35,3 +35,14 @@ def test_absent_sources_raise_oserror(tmp_path):
         assert not src.is_open
         with pytest.raises(OSError):
             src.read()
+
+
+def test_an_absent_device_is_one_line_without_opencv_warnings(capfd):
+    level = cv2.utils.logging.getLogLevel()
+    for source in ('97', '/dev/video_amph_absent'):
+        with pytest.raises(OSError) as err:
+            FrameSource(source).open()
+        assert str(err.value) == f'cannot open camera source {source}'
+    out, printed = capfd.readouterr()
+    assert 'WARN' not in printed and "can't open camera" not in printed, printed
+    assert cv2.utils.logging.getLogLevel() == level    # OpenCV's own level is restored

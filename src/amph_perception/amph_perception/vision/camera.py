@@ -1,5 +1,6 @@
 """Frame sources over OpenCV: a camera device (index or V4L2 path), a video file, or a folder."""
 
+import contextlib
 import os
 
 import cv2
@@ -17,6 +18,22 @@ def source_kind(source):
     if os.path.isdir(text):
         return 'folder'
     return 'file'
+
+
+@contextlib.contextmanager
+def opencv_errors_only():
+    """Silence OpenCV's own warnings (its backends' "can't open camera by index") meanwhile.
+
+    An absent camera is retried every few seconds; each try printed two OpenCV WARN lines
+    beside the node's one-line error.
+    """
+    logging = cv2.utils.logging
+    level = logging.getLogLevel()
+    logging.setLogLevel(min(level, logging.LOG_LEVEL_ERROR))
+    try:
+        yield
+    finally:
+        logging.setLogLevel(level)
 
 
 class FrameSource:
@@ -54,7 +71,8 @@ class FrameSource:
         if self.kind == 'file' and not os.path.isfile(self.source):
             raise OSError(f'video file {self.source} does not exist')
         target = int(self.source) if self.source.isdigit() else self.source
-        cap = cv2.VideoCapture(target)
+        with opencv_errors_only():
+            cap = cv2.VideoCapture(target)
         if not cap.isOpened():
             cap.release()
             raise OSError(f'cannot open camera source {self.source}')
