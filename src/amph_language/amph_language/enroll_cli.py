@@ -43,6 +43,8 @@ def load_recording(path):
     import soundfile
     from amph_language.enrollment import EnrollmentError
     from amph_language.speech import AudioError, load_wav, RATE
+    if not os.path.isfile(path):   # libsndfile says only "System error." for a missing file
+        raise EnrollmentError(f'cannot read audio file {path}: no such file')
     try:
         info = soundfile.info(path)
     except (RuntimeError, OSError, soundfile.LibsndfileError) as exc:

@@ -251,6 +251,8 @@ def to_mono_16k(samples, rate):
 def load_wav(path):
     """Read an audio file (WAV, FLAC, ...) as int16 mono 16 kHz; AudioError on bad files."""
     import soundfile
+    if not os.path.isfile(path):   # libsndfile says only "System error." for a missing file
+        raise AudioError(f'cannot read audio file {path}: no such file')
     try:
         data, rate = soundfile.read(path, dtype='float64', always_2d=True)
     except (RuntimeError, OSError, soundfile.LibsndfileError) as exc:
