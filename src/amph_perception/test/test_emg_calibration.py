@@ -1,5 +1,7 @@
 """The guided calibration routine on a live-like stream."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -95,6 +97,9 @@ def test_bad_routines():
         CalibrationRoutine(('rest',), realign_only=True)
     with pytest.raises(ValueError):
         CalibrationRoutine(('fist',), hold_s=0)
+    for hold, settle in ((math.inf, 1.0), (math.nan, 1.0), (3.0, math.inf), (3.0, math.nan)):
+        with pytest.raises(ValueError):   # inf was an OverflowError that killed the node
+            CalibrationRoutine(('fist',), hold_s=hold, settle_s=settle)
     rt = CalibrationRoutine(('fist',))
     with pytest.raises(RuntimeError):
         rt.apply(GestureModel())

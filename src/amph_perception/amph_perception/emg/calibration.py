@@ -9,6 +9,8 @@ passed and never shift later samples into the next gesture's recording); when
 (or, with realign_only, re-aligns it from the first active gesture).
 """
 
+import math
+
 import numpy as np
 
 DEFAULT_GESTURES = ('rest', 'fist', 'spread', 'wave_in', 'wave_out')
@@ -28,8 +30,10 @@ class CalibrationRoutine:
             raise ValueError('no gestures to calibrate')
         if len(set(gestures)) != len(gestures):
             raise ValueError('a gesture is listed twice')
-        if hold_s <= 0 or settle_s < 0:
-            raise ValueError('hold time must be > 0 and settle time >= 0')
+        # `not`: NaN fails too, and infinity (which int() cannot take: OverflowError, not
+        # caught by the calibrate service, killed the gesture node)
+        if not (0 < hold_s < math.inf and 0 <= settle_s < math.inf):
+            raise ValueError('hold time must be > 0 and settle time >= 0, both finite')
         if realign_only:
             active = [g for g in gestures if g != 'rest']
             if not active:
