@@ -188,16 +188,24 @@ class GestureNode(Node):
         log = self.get_logger()
         gestures = list(request.gestures) or [g for g in self.cal_gestures.split(',')]
         seconds = float(request.seconds_per_gesture) or self.cal_seconds
+        # Refusals come before the routine exists: it prompts its first gesture when made,
+        # and "BANANA now, hold it" or a second routine's "REST now" misled the wearer.
+        with self._lock:
+            busy = self._routine is not None
+        if busy:
+            response.success, response.message = False, 'a calibration is running'
+            return response
         try:
             if request.realign_only and not self.model.fitted:
                 raise ValueError('there is no model to re-align: run a full calibration')
+            unknown = [g for g in (str(g).strip().lower() for g in gestures)
+                       if g and g not in GESTURES]
+            if unknown:
+                raise ValueError(f'unknown gestures {unknown} (known: {", ".join(GESTURES)})')
             routine = CalibrationRoutine(gestures, hold_s=seconds, settle_s=self.cal_settle,
                                          sample_rate_hz=self.model.sample_rate_hz,
                                          realign_only=request.realign_only,
                                          prompt=lambda text: log.info(text))
-            unknown = [g for g in routine.gestures if g not in GESTURES]
-            if unknown:
-                raise ValueError(f'unknown gestures {unknown} (known: {", ".join(GESTURES)})')
         except ValueError as exc:
             response.success, response.message = False, f'calibration refused: {exc}'
             log.error(response.message)

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 
+from amph_perception import gesture_node as gesture_module
 from amph_perception.emg.dataset import default_data_dir
 from amph_perception.emg_source_node import EmgSourceNode
 from amph_perception.gesture_node import GestureNode
@@ -164,6 +165,22 @@ def test_a_packet_with_a_nan_sample_rate_is_skipped_with_a_reason(harness):
                                 data=[1.0] * 16))
     assert [kind for kind, _ in reports] == ['rate'] and 'nan Hz' in reports[0][1]
     assert node.decoder._next_seq is None          # the decoder never saw the packet
+
+
+def test_a_refused_calibration_prompts_no_gesture(harness, monkeypatch):
+    node = gesture_node(harness)
+    prompts = []
+    real = gesture_module.CalibrationRoutine
+    monkeypatch.setattr(gesture_module, 'CalibrationRoutine',
+                        lambda *a, **k: real(*a, **{**k, 'prompt': prompts.append}))
+    refused = node._on_calibrate(Calibrate.Request(gestures=['fist', 'Banana']),
+                                 Calibrate.Response())
+    assert not refused.success and "unknown gestures ['banana']" in refused.message
+    node._routine = real(('fist',))                 # another calibration is running
+    busy = node._on_calibrate(Calibrate.Request(gestures=['rest']), Calibrate.Response())
+    assert (busy.success, busy.message) == (False, 'a calibration is running')
+    assert prompts == []      # was "FIST now, hold it ..." and "REST now, hold it ..."
+    node._routine = None
 
 
 def test_calibrate_service_realigns_a_reversed_band(harness):
