@@ -104,3 +104,15 @@ def test_files_with_and_without_the_block_one_tap_load_in_their_own_layout(chann
     bad = st_save({k: v.contiguous() for k, v in state.items()}, metadata=meta['__metadata__'])
     with pytest.raises(ValueError, match='weights do not fit cnn'):
         model_from_bytes(bad)
+
+
+def test_a_model_file_is_readable_as_the_umask_allows(tmp_path):
+    old = os.umask(0o022)
+    try:
+        save_model_file(tmp_path / 'm.safetensors', build_model('cnn'), ModelInfo('cnn', 'a'))
+        os.umask(0o077)
+        save_model_file(tmp_path / 'p.safetensors', build_model('cnn'), ModelInfo('cnn', 'b'))
+    finally:
+        os.umask(old)
+    assert os.stat(tmp_path / 'm.safetensors').st_mode & 0o777 == 0o644   # was 0600
+    assert os.stat(tmp_path / 'p.safetensors').st_mode & 0o777 == 0o600

@@ -43,6 +43,7 @@ def write_atomic(path, data):
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, dir=folder)
     try:
+        os.fchmod(fd, 0o644 & ~_umask())   # mkstemp's 0600 made models owner-only
         with os.fdopen(fd, 'wb') as f:
             f.write(data)
             f.flush()
@@ -52,6 +53,20 @@ def write_atomic(path, data):
         unlink_quiet(tmp)
         raise
     fsync_dir(folder)
+
+
+def _umask():
+    """Return the process's umask without changing it (Linux: /proc; else set and restore)."""
+    try:
+        with open('/proc/self/status') as f:
+            for line in f:
+                if line.startswith('Umask:'):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def unlink_quiet(path):
