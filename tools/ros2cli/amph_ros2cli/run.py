@@ -7,6 +7,7 @@ import signal
 import subprocess
 
 MSG_PREFIX = '[ros2run]'
+FORWARDED_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def add_arguments(parser):
@@ -52,11 +53,22 @@ def main(args):
         process = subprocess.Popen(cmd)
     except OSError as exc:
         return f'{MSG_PREFIX} Failed to start {cmd[0]}: {exc.strerror}'
-    while process.returncode is None:
-        try:
-            process.communicate()
-        except KeyboardInterrupt:
-            pass  # the child got the signal too; wait for it to finish
+    # SIGTERM / SIGHUP reach only this process (`timeout`, `kill PID`, a closed terminal,
+    # a service manager), unlike Ctrl-C's SIGINT to the whole group: hand them on, or the
+    # node ran on as an orphan beside its restarted copy (two EMG sources in one domain).
+
+    def forward(signum, frame):
+        process.send_signal(signum)
+    previous = {sig: signal.signal(sig, forward) for sig in FORWARDED_SIGNALS}
+    try:
+        while process.returncode is None:
+            try:
+                process.communicate()
+            except KeyboardInterrupt:
+                pass  # the child got the signal too; wait for it to finish
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if process.returncode != 0:
         if process.returncode < 0 and -process.returncode in signal.valid_signals():
             print(MSG_PREFIX, signal.strsignal(-process.returncode))
