@@ -18,12 +18,15 @@ def run_node(make_node, name, threads=1, errors=(), args=None):
     returns 1, without a traceback.
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                                  SingleThreadedExecutor)
     rclpy.init(args=args)
     try:
         node = make_node()
-    except START_ERRORS + tuple(errors) as exc:
+    # ParameterException: a value of the wrong type (`-p camera_fps:=15` for a double, or
+    # `-p rate_hz:=abc`) was a traceback from every node
+    except START_ERRORS + (ParameterException,) + tuple(errors) as exc:
         print(f'{name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
