@@ -330,9 +330,15 @@ def main(args=None):
     if problem:
         print(f'gui: {problem}', file=sys.stderr)
         return 1
+    from rclpy.exceptions import ParameterException
     rclpy.init(args=args)
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    gui = OperatorGui()
+    try:
+        gui = OperatorGui()
+    except ParameterException as exc:    # `-p fullscreen:=yes`: one line, not a traceback
+        print(f'gui: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
     gui.start()
     if gui.node.fullscreen:
         gui.window.showFullScreen()

@@ -250,10 +250,11 @@ class SpeechNode(Node):
 
 def main(args=None):
     """Run the node until shut down (or, for files, until they are recognised)."""
+    from rclpy.exceptions import ParameterException
     rclpy.init(args=args)
     try:
         node = SpeechNode()
-    except (RuntimeError, ValueError, OSError) as exc:
+    except (RuntimeError, ValueError, OSError, ParameterException) as exc:  # wrong -p type
         print(f'speech_node: {exc}')
         rclpy.try_shutdown()
         return 1
