@@ -146,7 +146,7 @@ def plan(mode='sim', include_optional=(), only=None, overrides=None, path=None,
             files.append(os.path.join(base, rel) if base else rel)
         entries.append(NodeEntry(raw['name'], raw['package'], raw['executable'], files,
                                  params, bool(raw.get('optional'))))
-    unknown = set(only or ()) - known
+    unknown = (set(only or ()) | set(overrides)) - known   # a --param typo was ignored
     if unknown:
         raise PlanError(f'unknown node(s) {", ".join(sorted(unknown))}; '
                         f'valid: {", ".join(sorted(known))}')

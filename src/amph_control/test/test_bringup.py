@@ -116,6 +116,15 @@ def test_unknown_node_exits_2_with_one_line(capsys):
     assert err.startswith('bringup: unknown node') and '\n' not in err
 
 
+def test_a_parameter_for_an_unknown_node_is_refused(capsys):
+    with pytest.raises(PlanError, match='unknown node.*simulater'):
+        plan('sim', overrides={'simulater': {'gui': True}})
+    assert bringup.main(['--dry-run', '--param', 'simulater.gui=true']) == 2   # was 0
+    err = capsys.readouterr().err.strip()
+    assert err.startswith('bringup: unknown node(s) simulater') and '\n' not in err
+    assert plan('sim', overrides={'motor_driver': {'pin_factory': 'mock'}})  # other mode
+
+
 def _child(code):
     return [sys.executable, '-c', code]
 
