@@ -101,8 +101,13 @@ class SimulatorNode(Node):
         if self.publish_clock and self.get_parameter('use_sim_time').value:
             raise ValueError('publish_clock: the simulator is the clock; it cannot itself '
                              'run with use_sim_time')
-        if not (self.rate > 0 and self.width > 0 and self.height > 0 and self.speed > 0):
-            raise ValueError('physics_rate_hz, camera size and real_time_factor must be > 0')
+        if not (0 < self.rate < math.inf and 0 < self.speed < math.inf):
+            raise ValueError('physics_rate_hz and real_time_factor must be finite and > 0')
+        # render_dataset's range; a 5 px wide camera published frames the classifier refused
+        if not (8 <= self.width <= 2048 and 8 <= self.height <= 2048):
+            raise ValueError(f'camera size must be 8..2048 px, got {self.width}x{self.height}')
+        if not 0 <= fps < math.inf:     # NaN ran with no camera and said "at nan fps"
+            raise ValueError(f'camera_fps must be finite and >= 0 (0: off), got {fps}')
         if not (0.0 <= self.aim <= 1.0):
             raise ValueError('camera_aim must be within [0, 1]')
         if not (iterations > 0 and math.isfinite(residual) and residual >= 0):
