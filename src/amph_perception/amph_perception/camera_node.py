@@ -1,5 +1,7 @@
 """Camera node: frames from a device, video file or image folder on /camera/image_raw."""
 
+import math
+
 from amph_common.node_main import run_node
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
@@ -30,9 +32,16 @@ class CameraNode(Node):
         self.reconnect_s = float(param('reconnect_period', 2.0,
                                        'seconds between reconnect attempts'))
         topic = param('topic', '/camera/image_raw', 'image topic')
-        if self.rate <= 0:
-            self.get_logger().error(f'rate must be > 0 (got {self.rate}); using 15')
+        # `not` and the bound: NaN stopped the node ("cannot convert float NaN to integer")
+        # and infinity made a zero-period timer that spun a core
+        if not 0 < self.rate < math.inf:
+            self.get_logger().error(f'rate must be finite and > 0 (got {self.rate}); '
+                                    'using 15')
             self.rate = 15.0
+        if not 0 <= self.reconnect_s < math.inf:
+            self.get_logger().error('reconnect_period must be finite and >= 0 (got '
+                                    f'{self.reconnect_s}); using 2')
+            self.reconnect_s = 2.0
         self.source = FrameSource(source, loop=loop, width=width, height=height)
         self.pub = self.create_publisher(Image, topic, qos_profile_sensor_data)
         self.published = 0
