@@ -9,11 +9,14 @@ fold's validation split, or new augmented views when nothing is held out), so th
 confidence matches how often the grasp is right. Fast adaptation refits the output layer
 of a copy of the current model on the newest examples mixed with a class-balanced replay of
 older ones, so new examples of one object do not make the network forget the others.
+A fine-tune (finetune, measured for consolidation in the background, not used by the
+trainer node) trains every layer of a copy of the current model further on all examples.
 """
 
 import copy
 from dataclasses import asdict, dataclass, field
 import math
+import numbers
 import time
 
 from amph_common import GRASPS
@@ -573,6 +576,47 @@ def train_default(inputs, labels, recipe=None, holdout=0.25, progress=None):
                     'features_from': 'shapes' if initialised else 'scratch',
                     'final_loss': history[-1], 'train_s': time.perf_counter() - start})
     return TrainResult(model, recipe.architecture, metrics)
+
+
+def check_finetune(epochs, lr_scale):
+    """Raise ValueError (one line) if finetune() cannot use these epochs or this scale."""
+    def number(value):
+        return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (number(epochs) and math.isfinite(epochs) and int(epochs) == epochs and epochs >= 1):
+        raise ValueError(f'fine-tune epochs must be a whole number >= 1, not {epochs!r}')
+    if not (number(lr_scale) and math.isfinite(lr_scale) and lr_scale > 0):
+        raise ValueError(f'fine-tune learning-rate scale must be a finite number > 0, not '
+                         f'{lr_scale!r}')
+
+
+def finetune(model, inputs, labels, recipe=None, epochs=8, lr_scale=0.3, progress=None):
+    """Return a copy of `model` trained further, every layer, on (inputs, labels).
+
+    A consolidation step (measured, not used by the trainer node): a warm start from the
+    current model instead of the backbone, so what it decides about the old objects is
+    where training starts. The recipe's training (fit: its augmentation, loss, batches and
+    one-cycle schedule) runs `epochs` epochs with the learning rate scaled by `lr_scale`
+    on every example given (the caller passes old and new ones: replay of all of them),
+    then the calibration temperature is refitted on new augmented views of them, as
+    train_default does with nothing held out. The copy keeps the model's architecture and
+    attributes (preprocessing, mirror view); `recipe.init` is not used.
+    """
+    recipe = recipe or recipe_for('cnn')
+    check_finetune(epochs, lr_scale)
+    _check_labels(labels)
+    inputs = np.asarray(inputs, np.float32)
+    labels = np.asarray(labels, np.int64)
+    start = time.perf_counter()
+    tuned = copy.copy(recipe)
+    tuned.epochs, tuned.lr = int(epochs), recipe.lr * lr_scale
+    out = copy.deepcopy(model)
+    history = fit(out, inputs, labels, tuned, progress)
+    cal = calibrate(out, augmented_views(inputs, 2, recipe.seed + 1), np.tile(labels, 2),
+                    'augmented training views')
+    metrics = {'protocol': 'finetune', 'recipe': asdict(tuned), 'lr_scale': float(lr_scale),
+               'n_train': int(len(labels)), 'calibration': cal, 'final_loss': history[-1],
+               'train_s': time.perf_counter() - start}
+    return TrainResult(out, recipe.architecture, metrics)
 
 
 def train_paper(inputs, labels, recipe=None, folds=5, progress=None):
