@@ -47,12 +47,19 @@ last step, on every image, is then also the full retrain at the end. With --vali
 prints and records ('summary') the wrong images summed over the folds at the end, at the
 worst step, the new object's after the first step and the largest rise of an old object's.
 
+--steps-by finetune makes each step's model a fine-tune of the last (trainer.finetune: every
+layer trained further on everything so far, the recipe's augmentation and loss, for
+--finetune-epochs N epochs at --finetune-lr-scale S times the recipe's learning rate, then the
+temperature refitted): the consolidation a trainer could run in the background after each fast
+adaptation. Its summary is that of --steps-by full; the full retrain at the end is a separate
+one.
+
 --colour-jitter X trains with trainer.COLOUR_JITTER = X (the per-colour lighting jitter), to
 measure it against the default in separate runs with the same folds and seed.
 """
 
 import argparse
-from dataclasses import asdict
+from dataclasses import asdict, replace
 import json
 import multiprocessing as mp
 import os
@@ -66,8 +73,9 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from benchlib import machine, save_figure, write_json  # noqa: E402
 NEW_OBJECT = '011_banana'
-#: How each step's model is made (--steps-by): a fast adaptation, or a full retrain.
-STEPS_BY = ('adapt', 'full')
+#: How each step's model is made (--steps-by): a fast adaptation, a full retrain, or a
+#: fine-tune of the last model on everything so far (trainer.finetune).
+STEPS_BY = ('adapt', 'full', 'finetune')
 #: Sidecars of the held-out images (filled by get_data), for the montage of wrong ones.
 TEST_METAS = []
 # The paper's figures (Esponda & Howard 2018): p(desired grasp) before / after 20 / after 120.
@@ -161,21 +169,27 @@ def calibration_report(model, xt, yt, threshold=0.6):
 
 
 def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_lr=None,
-               steps_by='adapt'):
+               steps_by='adapt', finetune_epochs=8, finetune_lr_scale=0.3):
     """Train on six objects, add the new object `step` at a time; return the curve.
 
     `arch` may name the features' start: 'cnn@shapes' (Recipe.init). `epochs` and
     `feature_lr`: the recipe's for both trainings (None: the recipe's own). `steps_by`:
     each step's model is a fast adaptation of the previous one ('adapt') or a full retrain
     on everything so far ('full', the same recipe and seed as the six-object model); with
-    'full' the last step, on every image, is also the full retrain at the end.
+    'full' the last step, on every image, is also the full retrain at the end; 'finetune':
+    the previous model trained further, every layer, on everything so far
+    (trainer.finetune: `finetune_epochs` epochs at `finetune_lr_scale` times the recipe's
+    learning rate, the recipe's seed plus the new examples so far).
     """
     if steps_by not in STEPS_BY:
         raise ValueError(f'steps_by {steps_by!r} is not one of {STEPS_BY}')
     import torch
 
-    from amph_perception.vision.trainer import (adapt, adapt_recipe_for, recipe_for,
-                                                train_default, train_paper)
+    from amph_perception.vision.trainer import (adapt, adapt_recipe_for, check_finetune,
+                                                finetune, recipe_for, train_default,
+                                                train_paper)
+    if steps_by == 'finetune':
+        check_finetune(finetune_epochs, finetune_lr_scale)
     torch.set_num_threads(1)
     base_mask = objs != NEW_OBJECT
     new_idx = np.flatnonzero(~base_mask)
@@ -205,6 +219,10 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_
         if steps_by == 'adapt':
             model = adapt(model, x[chunk], y[chunk], old_x, old_y,
                           adapt_recipe_for(arch, seed + k))
+        elif steps_by == 'finetune':  # every layer, on the store so far, from the last model
+            model = finetune(model, np.concatenate([old_x, x[chunk]]),
+                             np.concatenate([old_y, y[chunk]]), replace(recipe, seed=seed + k),
+                             finetune_epochs, finetune_lr_scale).model
         else:  # the store so far: the six objects, then the new examples in the order shown
             model = retrain(np.concatenate([old_x, x[chunk]]), np.concatenate([old_y, y[chunk]]))
         adapt_times.append(time.perf_counter() - t0)
@@ -226,10 +244,13 @@ def experiment(arch, x, y, objs, xt, yt, objt, step, seed, epochs=None, feature_
     full_eval = per_object(full, xt, yt, objt)
     print(f'  {arch}: full retrain on all: ' + ' '.join(
         f'{o[:8]} {v["correct"]:.2f}' for o, v in full_eval.items() if o != '_all'), flush=True)
-    return {'base_train_s': base_s, 'adapt_s': adapt_times, 'step_cpu_s': step_cpu,
-            'steps_by': steps_by, 'steps': steps,
-            'full_retrain_at_end': {'objects': full_eval, 'train_s': full_s,
-                                    'calibration': calibration_report(full, xt, yt)}}
+    out = {'base_train_s': base_s, 'adapt_s': adapt_times, 'step_cpu_s': step_cpu,
+           'steps_by': steps_by, 'steps': steps,
+           'full_retrain_at_end': {'objects': full_eval, 'train_s': full_s,
+                                   'calibration': calibration_report(full, xt, yt)}}
+    if steps_by == 'finetune':
+        out['finetune'] = {'epochs': int(finetune_epochs), 'lr_scale': float(finetune_lr_scale)}
+    return out
 
 
 def goals(curve):
@@ -303,7 +324,8 @@ def validate(args, specs, objects, inputs, y_all):
             print(f'{spec}: validation fold {k + 1}/{args.validate}', flush=True)
             curve = experiment(arch, x_all[train], y_all[train], objs[train], x_all[val],
                                y_all[val], objs[val], args.step, args.seed, args.epochs,
-                               args.feature_lr, args.steps_by)
+                               args.feature_lr, args.steps_by, args.finetune_epochs,
+                               args.finetune_lr_scale)
             steps = [s['objects'] for s in curve['steps']]
             # Every wrong validation image, as an index into the pool (load order).
             evals = [(f'+{s["new_examples"]}', s['objects']) for s in curve['steps']]
@@ -621,12 +643,22 @@ def main(argv=None):
     parser.add_argument('--adapt-logit-adjust', type=float, default=None, metavar='TAU',
                         help='AdaptRecipe.logit_adjust (bias - TAU * log of the class shares)')
     parser.add_argument('--steps-by', choices=STEPS_BY, default='adapt',
-                        help='each step\'s model: a fast adaptation of the last (default) or '
-                        'a full retrain on everything so far')
+                        help='each step\'s model: a fast adaptation of the last (default), '
+                        'a full retrain on everything so far, or a fine-tune of the last on '
+                        'everything so far')
+    parser.add_argument('--finetune-epochs', type=int, default=8,
+                        help='epochs of each --steps-by finetune step')
+    parser.add_argument('--finetune-lr-scale', type=float, default=0.3,
+                        help='the recipe\'s learning rate times this in --steps-by finetune')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')
     args = parser.parse_args(argv)
     from amph_common import GRASPS
+    from amph_perception.vision.trainer import check_finetune
+    try:  # a bad value: one line, not a traceback
+        check_finetune(args.finetune_epochs, args.finetune_lr_scale)
+    except ValueError as err:
+        raise SystemExit(f'bench_vision: {err}')
     adapt_options = adapt_overrides(args)
     if adapt_options:
         from amph_perception.vision import trainer as _trainer
@@ -677,7 +709,8 @@ def main(argv=None):
         result['machine']['load_average_at_end'] = os.getloadavg()
         name = f'vision_validate_{args.tag}.json' if args.tag else 'vision_validate.json'
         result.update(epochs=args.epochs, feature_lr=args.feature_lr, backbone=args.backbone,
-                      steps_by=args.steps_by,
+                      steps_by=args.steps_by, finetune_epochs=args.finetune_epochs,
+                      finetune_lr_scale=args.finetune_lr_scale,
                       adapt_new_weight=args.adapt_new_weight, adapt_options=adapt_options)
         write_json(result, os.path.join(os.path.dirname(args.out), name))
         return 0
@@ -704,7 +737,8 @@ def main(argv=None):
         px, pxt = inputs[prep or PREPROCESSING]
         result['models'][spec] = experiment(arch, px, y, objs, pxt, yt, objt, args.step,
                                             args.seed, args.epochs, args.feature_lr,
-                                            args.steps_by)
+                                            args.steps_by, args.finetune_epochs,
+                                            args.finetune_lr_scale)
         result['models'][spec]['preprocessing'] = prep or PREPROCESSING
     # One file per run: two runs at once must not share (and delete) each other's inputs.
     npz = os.path.join(TOP, 'out', 'bench', f'vision_inputs_{os.getpid()}.npz')
@@ -813,7 +847,8 @@ def print_table(result):
                   f'{nf["median_ms"]:.2f} ms/frame (thread CPU {nf["cpu_median_ms"]:.2f}) '
                   f'against {inf["median_ms"]:.2f} (thread CPU {inf["cpu_median_ms"]:.2f})')
         steps_by = result['models'][arch].get('steps_by', 'adapt')
-        print(f'  {"":9s} {"full-retrain" if steps_by == "full" else "adaptation"} steps in '
+        kind = {'full': 'full-retrain', 'finetune': 'fine-tune'}.get(steps_by, 'adaptation')
+        print(f'  {"":9s} {kind} steps in '
               f'the experiment: '
               + ', '.join(f'{t:.2f}' for t in result['models'][arch]['adapt_s']) + ' s')
     for arch, curve in result['models'].items():
