@@ -64,8 +64,8 @@ class HandControllerNode(Node):
             if p('fallback').value not in FALLBACKS:
                 raise ValueError(f'fallback must be one of {", ".join(FALLBACKS)}')
             rate = float(p('rate_hz').value)
-            if not rate > 0:
-                raise ValueError('rate_hz must be > 0')
+            if not 0 < rate < float('inf'):    # inf: a zero-period timer spinning a core
+                raise ValueError('rate_hz must be finite and > 0')
             self.core = HandController(
                 table, confidence_threshold=p('confidence_threshold').value,
                 max_prediction_age_s=p('max_prediction_age_s').value,

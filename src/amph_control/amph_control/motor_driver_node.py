@@ -61,8 +61,8 @@ class MotorDriverNode(Node):
         p = self.get_parameter
         try:
             rate = float(p('control_rate_hz').value)
-            if not rate > 0:
-                raise ValueError('control_rate_hz must be > 0')
+            if not 0 < rate < float('inf'):    # inf: a zero-period timer spinning a core
+                raise ValueError('control_rate_hz must be finite and > 0')
             kind = p('pin_factory').value
             if pin_factory is None and kind not in PIN_FACTORIES:
                 raise ValueError(f'pin_factory must be one of {", ".join(PIN_FACTORIES)}')

@@ -198,6 +198,10 @@ def test_bad_parameters_are_one_line_errors():
         with pytest.raises(ConfigError, match='fallback must be one of'):
             HandControllerNode(context=harness.context,
                                parameter_overrides=[Parameter('fallback', value='guess')])
+        for rate in (float('inf'), float('nan'), 0.0):      # inf was accepted
+            with pytest.raises(ConfigError, match='rate_hz must be finite and > 0'):
+                HandControllerNode(context=harness.context,
+                                   parameter_overrides=[Parameter('rate_hz', value=rate)])
         with pytest.raises(ConfigError, match='cannot read posture table'):
             HandControllerNode(context=harness.context, parameter_overrides=[
                 Parameter('postures_file', value='/nonexistent/postures.yaml')])

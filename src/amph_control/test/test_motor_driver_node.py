@@ -133,6 +133,11 @@ def test_bad_parameters_are_one_line_errors():
         with pytest.raises(ConfigError, match='pin_factory must be one of'):
             MotorDriverNode(context=harness.context,
                             parameter_overrides=[Parameter('pin_factory', value='lgpio')])
+        for rate in (float('inf'), float('nan')):          # inf was accepted
+            with pytest.raises(ConfigError, match='control_rate_hz must be finite and > 0'):
+                MotorDriverNode(context=harness.context, parameter_overrides=[
+                    Parameter('pin_factory', value='mock'),
+                    Parameter('control_rate_hz', value=rate)])
         with pytest.raises(ConfigError, match='cannot read pin map'):
             MotorDriverNode(context=harness.context, parameter_overrides=[
                 Parameter('pin_factory', value='mock'),

@@ -106,6 +106,8 @@ class SimulatorNode(Node):
         # render_dataset's range; a 5 px wide camera published frames the classifier refused
         if not (8 <= self.width <= 2048 and 8 <= self.height <= 2048):
             raise ValueError(f'camera size must be 8..2048 px, got {self.width}x{self.height}')
+        if not 0 < state_hz < math.inf:     # NaN: "cannot convert float NaN"; inf: spun
+            raise ValueError(f'state_rate_hz must be finite and > 0, got {state_hz}')
         if not 0 <= fps < math.inf:     # NaN ran with no camera and said "at nan fps"
             raise ValueError(f'camera_fps must be finite and >= 0 (0: off), got {fps}')
         if not (0.0 <= self.aim <= 1.0):

@@ -25,6 +25,8 @@ def context():
     ('camera_fps', -1.0, 'camera_fps must be finite'),
     ('physics_rate_hz', math.inf, 'physics_rate_hz and real_time_factor'),  # was accepted
     ('real_time_factor', 0.0, 'physics_rate_hz and real_time_factor'),
+    ('state_rate_hz', math.nan, 'state_rate_hz must be finite and > 0'),
+    ('state_rate_hz', math.inf, 'state_rate_hz must be finite and > 0'),    # was accepted
 ])
 def test_a_bad_value_is_refused_in_one_line(context, name, value, needle):
     with pytest.raises(ValueError) as err:
