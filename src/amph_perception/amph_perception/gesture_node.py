@@ -10,6 +10,7 @@ reported (throttled) and skipped. /emg/calibrate runs the guided routine on the 
 stream (prompts in the log) and refits, or re-aligns a re-donned armband from one gesture.
 """
 
+import math
 import threading
 import time
 
@@ -85,8 +86,11 @@ class GestureNode(Node):
             log.error(f'{exc}; using fist:close,spread:open')
             commands = None
         rate = 200.0
-        config = {'window': int(round(window_ms * rate / 1000)),
-                  'increment': int(round(increment_ms * rate / 1000)),
+
+        def samples(ms):     # a non-finite time is 0 samples: "window must be >= 3 samples"
+            return int(round(ms * rate / 1000)) if math.isfinite(ms) else 0
+        config = {'window': samples(window_ms),
+                  'increment': samples(increment_ms),
                   'features': tuple(f.strip().upper() for f in features.split(',') if f.strip()),
                   'reject_threshold': float(reject)}
         self.model = None
@@ -104,6 +108,9 @@ class GestureNode(Node):
                 log.error(f'{exc2}; using defaults')
                 self.model = GestureModel()
         self.vote = vote
+        if not 0 < gap < math.inf:      # NaN: a silent stream never timed out to rest
+            log.error(f'gap_timeout_s must be finite and > 0 (got {gap}); using 0.25')
+            gap = 0.25
         self.gap = gap
         self.tracker = GestureTracker(commands)
         self.decoder = self._decoder(self.model)

@@ -183,6 +183,13 @@ def test_a_refused_calibration_prompts_no_gesture(harness, monkeypatch):
     node._routine = None
 
 
+def test_non_finite_window_and_gap_times_are_one_line_not_a_traceback(harness):
+    node = gesture_node(harness, window_ms=float('inf'))   # was OverflowError at start
+    assert not node.model.fitted                        # as for any window too short
+    node = gesture_node(harness, gap_timeout_s=float('nan'))   # was kept: never timed out
+    assert node.gap == 0.25 and node.decoder.gap_timeout_s == 0.25
+
+
 def test_calibrate_service_realigns_a_reversed_band(harness):
     node = gesture_node(harness, calibration_settle_s=0.3)
     matched(harness, node)
