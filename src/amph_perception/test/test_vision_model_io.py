@@ -56,6 +56,23 @@ def test_pickle_checkpoints_are_refused_and_run_no_code(tmp_path):
         load_model_file(zipped)
 
 
+@pytest.mark.parametrize('first', [b'\x80', b'PK'])
+def test_a_safetensors_header_whose_length_begins_like_a_pickle_loads(first):
+    # The header's length comes first (8 bytes, little-endian): 128 modulo 256 begins with
+    # pickle's 0x80, 19280 modulo 65536 with zip's "PK". Such a model was refused.
+    model = build_model('paper_mlp')
+    for pad in range(0, 70000, 8):
+        data = model_to_bytes(model, ModelInfo('paper_mlp', 'v', metrics={'pad': 'x' * pad}))
+        if data[:len(first)] == first:
+            break
+    else:
+        pytest.fail(f'no header length begins with {first!r}')
+    loaded, info = model_from_bytes(data)
+    assert info.metrics['pad'] == 'x' * pad
+    x = torch.rand(2, channels_of(PREPROCESSING), 60, 80)
+    assert torch.equal(loaded(x[:, :3]), model.eval()(x[:, :3]))
+
+
 def test_invalid_models_are_refused(tmp_path):
     model = build_model('cnn')
     data = model_to_bytes(model, ModelInfo('cnn', 'v1'))

@@ -131,13 +131,15 @@ def _check_temperature(value):
 def read_header(data):
     """Return the JSON header of safetensors bytes; ValueError for anything else."""
     data = bytes(data)
-    if data[:1] == b'\x80' or data[:2] == b'PK':
-        raise ValueError('refusing a pickle/zip checkpoint (torch.save format): '
-                         'models must be safetensors')
-    if len(data) < 10:
-        raise ValueError('not a safetensors model: too short')
     size = int.from_bytes(data[:8], 'little')
     if size <= 0 or size > MAX_HEADER or 8 + size > len(data) or data[8:9] != b'{':
+        # (Tested only now: a safetensors header of 128 bytes modulo 256 begins with the
+        # pickle protocol byte 0x80, and one of 19280 modulo 65536 with "PK".)
+        if data[:1] == b'\x80' or data[:2] == b'PK':
+            raise ValueError('refusing a pickle/zip checkpoint (torch.save format): '
+                             'models must be safetensors')
+        if len(data) < 10:
+            raise ValueError('not a safetensors model: too short')
         raise ValueError('not a safetensors model: bad header')
     try:
         return json.loads(data[8:8 + size].decode('utf-8'))
