@@ -481,3 +481,15 @@ def test_engine_adapts_as_trainer_adapt_does_on_every_input(recipe, tmp_path):
     engine, first = engines[0]
     ref, post, y = _adapted_by_trainer(first.data, store, 4, recipe)
     _assert_adapted_as(engine.adapt(4), ref, post, y, 4)
+
+
+@pytest.mark.parametrize('epochs', [1, 4, 5, 6])
+def test_fit_runs_any_number_of_epochs_on_a_store_under_one_batch(epochs):
+    # 5 one-batch epochs made torch's OneCycleLR divide by zero (a warm-up of one step).
+    x = np.random.default_rng(0).random((6, 6, 60, 80), dtype=np.float32)
+    y = np.array([0, 1, 0, 1, 0, 1])
+    recipe = trainer.recipe_for('cnn')
+    recipe.epochs = epochs
+    model = trainer.build_model('cnn', 6)
+    history = trainer.fit(model, x, y, recipe)
+    assert len(history) == epochs and all(np.isfinite(history))

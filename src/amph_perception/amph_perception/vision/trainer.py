@@ -405,8 +405,12 @@ def fit(model, inputs, labels, recipe, progress=None, rows=None):
         max_lr = [recipe.lr * recipe.feature_lr, recipe.lr]
     opt = torch.optim.AdamW(params, lr=recipe.lr, weight_decay=recipe.weight_decay)
     steps_per_epoch = max(1, math.ceil(len(y) / recipe.batch_size))
+    total_steps = recipe.epochs * steps_per_epoch
+    # Torch's OneCycleLR divides by zero when its warm-up is exactly one step (5 steps in
+    # all at 0.2: 5 epochs of a store under one batch); any other share is fine.
+    pct_start = 0.3 if math.isclose(0.2 * total_steps, 1.0) else 0.2
     sched = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=max_lr, total_steps=recipe.epochs * steps_per_epoch, pct_start=0.2)
+        opt, max_lr=max_lr, total_steps=total_steps, pct_start=pct_start)
     # Class weights (recipe.class_weights) balance the loss over the grasps present.
     weights = None
     if recipe.class_weights:
