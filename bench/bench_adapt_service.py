@@ -8,8 +8,11 @@ full retrain, or --model), then for each setting a fresh node starts on a copy o
 six-object examples, and new examples of --new-object arrive --per-call at a time, each
 batch followed by one ADAPT call (as the demo's corrections do). The settings are the node's
 `prepare` parameter on (the default: stored examples loaded and embedded in the background
-after start and after each retrain) and off (the first call loads them), run one after the
-other in one process, on an isolated ROS domain. Each call records the version it published,
+after start and after each retrain) and off (the first call loads them), both without the
+background consolidation after each ADAPT, and the node's defaults ('consolidate': prepare
+on, consolidate_after_adapt on, so each call after the first cancels the consolidation the
+one before started, as corrections that come faster than a consolidation do), run one after
+the other in one process, on an isolated ROS domain. Each call records the version it published,
 how far the output layer moved from the six-object model's (largest weight change) and the
 process's resident memory after it (the node runs in this process).
 
@@ -80,8 +83,12 @@ def head_of(model):
     return torch.cat([p.detach().flatten() for p in model.head.parameters()])
 
 
-def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
-    """Start a trainer node with `prepare`; return the figures of each ADAPT call."""
+#: The settings: name -> (prepare, consolidate_after_adapt).
+SETTINGS = {'prepare': (True, False), 'no_prepare': (False, False), 'consolidate': (True, True)}
+
+
+def run_setting(setting, model, old_dir, new, per_call, calls, work, settle_s):
+    """Start a trainer node as SETTINGS[setting] says; return the figures of each ADAPT call."""
     import rclpy
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
@@ -96,6 +103,7 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
     shutil.copytree(old_dir, data)
     writer = DatasetStore(data)
     start_head = head_of(load_model_file(model)[0])
+    prepare, consolidate = SETTINGS[setting]
     rclpy.init()
     node = client_node = executor = None
     rows = []
@@ -104,7 +112,8 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
             Parameter('dataset_dir', value=data),
             Parameter('models_dir', value=os.path.join(root, 'models')),
             Parameter('initial_model', value=model),
-            Parameter('prepare', value=prepare)])
+            Parameter('prepare', value=prepare),
+            Parameter('consolidate_after_adapt', value=consolidate)])
         client_node = rclpy.create_node('bench_adapt_client')
         client = client_node.create_client(Retrain, '/trainer/retrain')
         executor = MultiThreadedExecutor(num_threads=3)
@@ -132,7 +141,7 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
                              engine_s=round(res.duration_s, 3), version=res.version,
                              head_moved=moved, rss_mb=resident_mb(),
                              load=round(os.getloadavg()[0], 2)))
-            print(f'  prepare {str(prepare):5s} call {k + 1}: {wall:5.2f} s wall '
+            print(f'  {setting:11s} call {k + 1}: {wall:5.2f} s wall '
                   f'(engine {res.duration_s:.2f} s, {len(writer)} examples, load '
                   f'{os.getloadavg()[0]:.1f})', flush=True)
     finally:
@@ -147,7 +156,7 @@ def run_setting(prepare, model, old_dir, new, per_call, calls, work, settle_s):
 
 def run(data, model=None, new_object='011_banana', per_call=8, calls=3, settle_s=15.0,
         out='out/bench/adapt_service.json'):
-    """Time both settings on the examples of `data`; write and return the figures."""
+    """Time every setting on the examples of `data`; write and return the figures."""
     work = tempfile.mkdtemp(prefix='amph-adapt-service-')
     try:
         old_dir, new = split_examples(data, new_object, work)
@@ -155,9 +164,9 @@ def run(data, model=None, new_object='011_banana', per_call=8, calls=3, settle_s
         # The new object is taught a grasp it is not labelled with in the renders (pinch for
         # the banana), as the demo's wearer does: a correction, not a confirmation.
         results = {}
-        for prepare in (True, False):
-            results['prepare' if prepare else 'no_prepare'] = run_setting(
-                prepare, model, old_dir, new, per_call, calls, work, settle_s)
+        for setting in SETTINGS:
+            results[setting] = run_setting(setting, model, old_dir, new, per_call, calls,
+                                           work, settle_s)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print('ADAPT service call, wall seconds (goal <= 2 s):')
@@ -170,7 +179,7 @@ def run(data, model=None, new_object='011_banana', per_call=8, calls=3, settle_s
 
 
 def main():
-    """Parse arguments, train or load the six-object model, time both settings."""
+    """Parse arguments, train or load the six-object model, time every setting."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--data', default='out/render3/train',
                         help='a rendered dataset (render_dataset --out DIR)')

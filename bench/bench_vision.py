@@ -50,9 +50,9 @@ worst step, the new object's after the first step and the largest rise of an old
 --steps-by finetune makes each step's model a fine-tune of the last (trainer.finetune: every
 layer trained further on everything so far, the recipe's augmentation and loss, for
 --finetune-epochs N epochs at --finetune-lr-scale S times the recipe's learning rate, then the
-temperature refitted): the consolidation a trainer could run in the background after each fast
-adaptation. Its summary is that of --steps-by full; the full retrain at the end is a separate
-one.
+temperature refitted): the consolidation the trainer node runs in the background after each
+fast adaptation (retrain.CONSOLIDATE_EPOCHS and CONSOLIDATE_LR_SCALE are the defaults). Its
+summary is that of --steps-by full; the full retrain at the end is a separate one.
 
 --colour-jitter X trains with trainer.COLOUR_JITTER = X (the per-colour lighting jitter), to
 measure it against the default in separate runs with the same folds and seed.
@@ -646,9 +646,12 @@ def main(argv=None):
                         help='each step\'s model: a fast adaptation of the last (default), '
                         'a full retrain on everything so far, or a fine-tune of the last on '
                         'everything so far')
-    parser.add_argument('--finetune-epochs', type=int, default=8,
-                        help='epochs of each --steps-by finetune step')
-    parser.add_argument('--finetune-lr-scale', type=float, default=0.3,
+    # The defaults are the trainer node's consolidation after each fast adaptation.
+    from amph_perception.vision.retrain import CONSOLIDATE_EPOCHS, CONSOLIDATE_LR_SCALE
+    parser.add_argument('--finetune-epochs', type=int, default=CONSOLIDATE_EPOCHS,
+                        help='epochs of each --steps-by finetune step (default: the trainer '
+                        "node's consolidation)")
+    parser.add_argument('--finetune-lr-scale', type=float, default=CONSOLIDATE_LR_SCALE,
                         help='the recipe\'s learning rate times this in --steps-by finetune')
     parser.add_argument('--tag', default='',
                         help='--validate writes out/bench/vision_validate_TAG.json')

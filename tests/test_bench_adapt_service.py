@@ -27,11 +27,15 @@ def test_the_bench_times_adapt_calls_that_change_the_model(tmp_path):
     figures = run(str(renders), new_object='011_banana', per_call=2, calls=2, settle_s=0.5,
                   out=str(out))
     assert json.loads(out.read_text()) == json.loads(json.dumps(figures))
-    assert set(figures['settings']) == {'prepare', 'no_prepare'}
-    for rows in figures['settings'].values():
+    assert set(figures['settings']) == {'prepare', 'no_prepare', 'consolidate'}
+    for setting, rows in figures['settings'].items():
         assert [r['call'] for r in rows] == [1, 2]
         assert [r['examples'] for r in rows] == [14, 16]  # 12 six-object examples, 2 a call
-        assert [r['version'] for r in rows] == ['v0001-adapt', 'v0002-adapt']
+        if setting == 'consolidate':  # the first call's consolidation, if it ended, is v0002
+            assert rows[0]['version'] == 'v0001-adapt', rows
+            assert rows[1]['version'] in ('v0002-adapt', 'v0003-adapt'), rows
+        else:
+            assert [r['version'] for r in rows] == ['v0001-adapt', 'v0002-adapt']
         for r in rows:
             assert 0 < r['engine_s'] <= r['wall_s'] < 60, r
             assert r['head_moved'] > 1e-4, r

@@ -5,7 +5,11 @@ in its own dataset_dir (which may be seeded with `render_dataset --out DIR`); tr
 leave over /grasp/model (transient local, so a classifier started later gets the newest) and
 are kept as numbered versions in models_dir. Training runs in a worker thread; examples keep
 being stored meanwhile (multi-threaded executor), a second request while one trains is
-refused, and a failed training keeps the current model and says why.
+refused, and a failed training keeps the current model and says why. After each fast
+adaptation (ADAPT) the node consolidates in the background (parameter
+consolidate_after_adapt): it trains the base model further, every layer, on every stored
+example and publishes that as the next version; a FULL or ADAPT request meanwhile cancels
+it and runs at once, and CONSOLIDATE asks for one directly.
 """
 
 import json
@@ -25,7 +29,9 @@ from amph_perception.vision.model_io import load_model_file, model_to_bytes
 from amph_perception.vision.models import ARCHITECTURES
 from amph_perception.vision.preprocess import PREPROCESSING, PREPROCESSINGS
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.retrain import KEEP_INPUTS, RetrainEngine, RetrainError
+from amph_perception.vision.retrain import (CANCEL_WAIT_S, Cancelled, CONSOLIDATE_EPOCHS,
+                                            CONSOLIDATE_LR_SCALE, KEEP_INPUTS, RetrainEngine,
+                                            RetrainError)
 from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
 from amph_perception.vision.versions import ModelVersions
 
@@ -47,7 +53,8 @@ class TrainerNode(Node):
         data_dir = param('dataset_dir', os.path.join(DEFAULT_ROOT, 'dataset'),
                          "the trainer's own dataset folder (examples from /grasp/example)")
         models_dir = param('models_dir', os.path.join(DEFAULT_ROOT, 'models'),
-                           'folder of model versions (vNNNN-full/adapt.safetensors)')
+                           'folder of model versions (vNNNN-full/adapt/consolidate'
+                           '.safetensors)')
         arch = param('architecture', 'cnn', 'network for FULL retraining: cnn or paper_mlp')
         epochs = param('epochs', 0, 'training epochs of a FULL retrain (0 = recipe default)')
         holdout = param('holdout', 0.25, 'fraction of examples held out to measure accuracy')
@@ -69,6 +76,15 @@ class TrainerNode(Node):
                              'not wait for them (memory: about 3 kB per example, and the '
                              f'inputs of at most {KEEP_INPUTS} that the last adaptation '
                              'read, 115 kB each)')
+        self.consolidate_after_adapt = param(
+            'consolidate_after_adapt', True, 'after each ADAPT, consolidate in the background: '
+            'train the base model (the last FULL or consolidation) further, every layer, on '
+            'every stored example, and publish it (a FULL or ADAPT request cancels it)')
+        consolidate_epochs = param('consolidate_epochs', CONSOLIDATE_EPOCHS,
+                                   'epochs of a consolidation (>= 1)')
+        consolidate_lr_scale = param('consolidate_lr_scale', CONSOLIDATE_LR_SCALE,
+                                     "a consolidation's learning rate as a share of the "
+                                     "recipe's (> 0)")
         import torch
         torch.set_num_threads(max(1, int(threads)))
         if arch not in ARCHITECTURES:
@@ -85,8 +101,17 @@ class TrainerNode(Node):
             self.get_logger().error(f'unknown init {init!r} (known: {", ".join(INITS)}); '
                                     'using shapes')
             init = 'shapes'
-        self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest,
-                                    preprocessing=preprocessing, init=init)
+        try:
+            self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout,
+                                        newest, preprocessing=preprocessing, init=init,
+                                        consolidate_epochs=consolidate_epochs,
+                                        consolidate_lr_scale=consolidate_lr_scale)
+        except ValueError as exc:
+            self.get_logger().error(f'{exc}; using {CONSOLIDATE_EPOCHS} epochs at '
+                                    f'{CONSOLIDATE_LR_SCALE}')
+            self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout,
+                                        newest, preprocessing=preprocessing, init=init)
+        self._consolidation = None  # the background consolidation's thread
         self.intake = ExampleIntake(self.store)
         self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)
         self.create_subscription(GraspExample, '/grasp/example', self._on_example,
@@ -157,14 +182,22 @@ class TrainerNode(Node):
                 out = self.engine.full()
             elif mode == Retrain.Request.ADAPT:
                 out = self.engine.adapt(newest)
+            elif mode == Retrain.Request.CONSOLIDATE:
+                out = self.engine.consolidate()
             else:
-                return None, f'unknown mode {mode} (0 = FULL, 1 = ADAPT)'
+                return None, f'unknown mode {mode} (0 = FULL, 1 = ADAPT, 2 = CONSOLIDATE)'
+        except Cancelled as exc:
+            self.get_logger().info(str(exc))
+            return None, str(exc)
         except RetrainError as exc:
             current = self.engine.current[1].version if self.engine.current else 'none'
             self.get_logger().error(f'retraining failed: {exc}; keeping model {current}')
             return None, f'{exc}; keeping model {current}'
         self._publish(out.version, out.architecture, out.data, out.metrics)
         self._prepare_in_background()
+        if mode == Retrain.Request.ADAPT and self.consolidate_after_adapt:
+            self._consolidation = threading.Thread(target=self._consolidate, daemon=True)
+            self._consolidation.start()
         acc = out.metrics.get('accuracy')
         acc_text = f'{acc:.3f}' if isinstance(acc, float) else 'not measured'
         cal = out.metrics.get('calibration')
@@ -172,6 +205,20 @@ class TrainerNode(Node):
                     f'{cal["ece_before"]:.3f} -> {cal["ece_after"]:.3f}' if cal else '')
         return out, (f'published {out.version} from {out.num_examples} examples in '
                      f'{out.duration_s:.1f} s (accuracy {acc_text}{cal_text})')
+
+    def _consolidate(self):
+        """Consolidate in the background (after an ADAPT); log what came of it."""
+        out, message = self._train(Retrain.Request.CONSOLIDATE, 0)
+        if out is not None:
+            self.get_logger().info(f'consolidation: {message}')
+
+    def destroy_node(self):
+        """Stop a background consolidation (at its next epoch) before the node goes."""
+        worker = self._consolidation
+        if worker is not None and worker.is_alive():
+            self.engine.cancel()
+            worker.join(CANCEL_WAIT_S)
+        return super().destroy_node()
 
     def _on_retrain(self, request, response):
         result = {}

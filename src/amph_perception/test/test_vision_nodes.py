@@ -1,5 +1,6 @@
 """Vision nodes in one process: classifier hot-swap, collector, recorder, trainer, camera."""
 
+import json
 import os
 import threading
 import time
@@ -28,6 +29,7 @@ from amph_perception.vision.dataset import list_examples
 from amph_perception.vision.model_io import model_to_bytes, ModelInfo
 from amph_perception.vision.models import build_model
 from amph_perception.vision.preprocess import encode_png
+from amph_perception.vision.retrain import CONSOLIDATE_EPOCHS
 from amph_perception.vision.ros_convert import rgb_to_msg, stamp_ns
 
 torch.set_num_threads(1)
@@ -248,16 +250,26 @@ def test_recorder_and_trainer_store_retrain_and_publish(ros, tmp_path):
     assert wait_for(fut.done, 60)
     assert fut.result().success and fut.result().version == 'v0002-adapt'
     trainer.engine.adapt = real_adapt
-    assert wait_for(lambda: models[-1].version == 'v0002-adapt')
+    assert any(m.version == 'v0002-adapt' for m in models)
+    # The ADAPT is followed by a consolidation in the background: the full model trained
+    # further on every stored example, published as the next version.
+    assert wait_for(lambda: models[-1].version == 'v0003-consolidate', 60)
+    assert json.loads(models[-1].metrics_json)['base_version'] == 'v0001-full'
+    assert json.loads(models[-1].metrics_json)['n_train'] == 13
     assert sorted(os.listdir(tmp_path / 'models')) == [
-        'v0001-full.safetensors', 'v0002-adapt.safetensors']
+        'v0001-full.safetensors', 'v0002-adapt.safetensors', 'v0003-consolidate.safetensors']
+    res = call(Retrain.Request.CONSOLIDATE)
+    assert res.success and res.version == 'v0004-consolidate'
+    assert wait_for(lambda: models[-1].version == 'v0004-consolidate')
     res = call(7)
     assert not res.success and 'unknown mode' in res.message
     # A restarted trainer starts from the newest version.
     trainer2 = add(ros, TrainerNode(context=ctx, parameter_overrides=[
         rclpy.parameter.Parameter('dataset_dir', value=str(tmp_path / 'trainer')),
-        rclpy.parameter.Parameter('models_dir', value=str(tmp_path / 'models'))]))
-    assert trainer2.engine.current[1].version == 'v0002-adapt'
+        rclpy.parameter.Parameter('models_dir', value=str(tmp_path / 'models')),
+        rclpy.parameter.Parameter('consolidate_epochs', value=0)]))
+    assert trainer2.engine.current[1].version == 'v0004-consolidate'
+    assert trainer2.engine.consolidate_epochs == CONSOLIDATE_EPOCHS  # 0 refused: the default
     assert trainer2.engine.preprocessing == PREPROCESSING
     # The previous preprocessing stays reachable; an unknown one falls back with an error.
     trainer3 = add(ros, TrainerNode(context=ctx, parameter_overrides=[

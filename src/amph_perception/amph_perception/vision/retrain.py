@@ -1,7 +1,10 @@
-"""The trainer's core: full retraining and fast adaptation from a dataset store (no rclpy).
+"""The trainer's core: full retraining, fast adaptation and consolidation (no rclpy).
 
 The engine owns the current model; a failed training leaves it untouched and raises
-RetrainError with a one-line reason.
+RetrainError with a one-line reason. Consolidation trains the base model (the last full
+retrain or consolidation) further, every layer, on every stored example (trainer.finetune):
+the slow step that follows fast adaptation in the background. A full retrain or a fast
+adaptation asked for while a consolidation runs cancels it and runs at once.
 """
 
 from dataclasses import dataclass
@@ -19,8 +22,9 @@ from amph_perception.vision.model_io import (ModelInfo, model_from_bytes, model_
 from amph_perception.vision.preprocess import (channels_of, check_preprocessing, HEIGHT,
                                                preprocess, PREPROCESSING, WIDTH)
 from amph_perception.vision.pretrain import INITS
-from amph_perception.vision.trainer import (adapt, adapt_recipe_for, metrics_of, recipe_for,
-                                            train_default, train_paper)
+from amph_perception.vision.trainer import (adapt, adapt_recipe_for, check_finetune, evaluate,
+                                            finetune, metrics_of, recipe_for, train_default,
+                                            train_paper)
 
 #: Stored examples loaded and embedded at a time (embed_views' batch): the inputs of one
 #: such batch are in memory, never the whole store's.
@@ -29,10 +33,21 @@ EMBED_CHUNK = 256
 #: and those of the recalibration, which the next call mostly reads again (the same draws
 #: over nearly the same labels; 218 of 250 in bench_adapt_service's calls).
 KEEP_INPUTS = 300
+#: Consolidation's epochs and learning-rate scale (trainer.finetune), chosen on validation
+#: folds of the training pool and confirmed once on held-out views (README, Vision).
+CONSOLIDATE_EPOCHS = 12
+CONSOLIDATE_LR_SCALE = 0.3
+#: How long a full retrain or fast adaptation waits for a consolidation it cancelled to stop
+#: (it stops at its next epoch; the temperature refit after the last epoch is not cut short).
+CANCEL_WAIT_S = 60.0
 
 
 class RetrainError(Exception):
     """Training failed; the current model is kept."""
+
+
+class Cancelled(RetrainError):
+    """A consolidation was cancelled by a newer request; the current model is kept."""
 
 
 @dataclass
@@ -90,16 +105,21 @@ class RetrainEngine:
 
     def __init__(self, store, versions, architecture='cnn', epochs=0, holdout=0.25,
                  adapt_newest=20, adapt_recipe=None, seed=0, preprocessing=None, init=None,
-                 keep_inputs=KEEP_INPUTS):
+                 keep_inputs=KEEP_INPUTS, consolidate_epochs=CONSOLIDATE_EPOCHS,
+                 consolidate_lr_scale=CONSOLIDATE_LR_SCALE):
         """Configure; `epochs` 0 keeps the recipe's default.
 
         A full retrain preprocesses with `preprocessing` (default: the current one); fast
         adaptation keeps the current model's own. `init`: where a full retrain's CNN
         features start ('shapes' or 'scratch', pretrain.INITS; None: the recipe's).
         `keep_inputs`: at most this many inputs of what the last fast adaptation read are
-        kept for the next (KEEP_INPUTS).
+        kept for the next (KEEP_INPUTS). `consolidate_epochs`, `consolidate_lr_scale`:
+        consolidation's trainer.finetune (ValueError if it cannot use them).
         """
         recipe_for(architecture)  # validates the name via build_model at training time
+        check_finetune(consolidate_epochs, consolidate_lr_scale)
+        self.consolidate_epochs = int(consolidate_epochs)
+        self.consolidate_lr_scale = float(consolidate_lr_scale)
         if init is not None and init not in INITS:
             raise ValueError(f'unknown init {init!r} (known: {", ".join(INITS)})')
         self.init = init
@@ -113,6 +133,9 @@ class RetrainEngine:
         self.seed = int(seed)
         self.preprocessing = check_preprocessing(preprocessing or PREPROCESSING)
         self.current = None  # (model, ModelInfo)
+        # What consolidation trains further: the last model loaded, fully retrained or
+        # consolidated (fast adaptation changes the current model, not the base).
+        self.base = None  # (model, ModelInfo)
         # Example PNG -> its embed_views row (about 2.7 kB for the CNN) for the feature layers
         # of _features_of. The inputs (115 kB each) are loaded by what reads them; only
         # those the last adaptation read are kept (_kept, at most keep_inputs).
@@ -121,11 +144,13 @@ class RetrainEngine:
         self.keep_inputs = int(keep_inputs)
         self._kept = {}  # (PNG, preprocessing) -> input, of what the last adaptation read
         self._busy = threading.Lock()  # held by a training
+        self._consolidating = False  # the training holding _busy is a consolidation
+        self._cancel = threading.Event()  # asks a running consolidation to stop
         self._data = threading.Lock()  # held while the store is read or _features filled
 
     def load_current(self, data):
         """Make serialised model bytes the current model (ValueError if invalid)."""
-        self.current = model_from_bytes(data)
+        self.current = self.base = model_from_bytes(data)
         return self.current[1]
 
     def _inputs(self, examples, method):
@@ -194,9 +219,29 @@ class RetrainEngine:
         """Adapt the current model from the `newest` examples; return an Outcome."""
         return self._guarded(self._adapt, newest)
 
-    def _guarded(self, fn, arg):
+    def consolidate(self):
+        """Train the base model further on every stored example; return an Outcome.
+
+        Raises Cancelled if a full retrain or fast adaptation asked meanwhile, and
+        RetrainError if another training is running.
+        """
+        return self._guarded(self._consolidate, None, consolidation=True)
+
+    def cancel(self):
+        """Ask a running consolidation to stop at its next epoch (nothing else stops)."""
+        if self._consolidating:
+            self._cancel.set()
+
+    def _guarded(self, fn, arg, consolidation=False):
         if not self._busy.acquire(blocking=False):
-            raise RetrainError('a training is already running')
+            # A consolidation gives way to a request that comes after it; nothing else does.
+            if consolidation or not self._consolidating:
+                raise RetrainError('a training is already running')
+            self._cancel.set()
+            if not self._busy.acquire(timeout=CANCEL_WAIT_S):
+                raise RetrainError('a consolidation did not stop in time')
+        self._consolidating = consolidation
+        self._cancel.clear()
         try:
             return fn(arg)
         except RetrainError:
@@ -204,14 +249,20 @@ class RetrainEngine:
         except (ValueError, RuntimeError, OSError, MemoryError) as exc:
             raise RetrainError(f'{type(exc).__name__}: {exc}') from None
         finally:
+            self._consolidating = False
             self._busy.release()
+
+    def _stored_inputs(self, method):
+        """Return (readable stored examples, their inputs by `method`, labels, unreadable)."""
+        with self._data:
+            examples, x, y, skipped = self._inputs(self.store.examples(), method)
+        if len(y) == 0:
+            raise RetrainError('no stored examples to train from')
+        return examples, x, y, skipped
 
     def _full(self, progress):
         start = time.perf_counter()
-        with self._data:
-            examples, x, y, skipped = self._inputs(self.store.examples(), self.preprocessing)
-        if len(y) == 0:
-            raise RetrainError('no stored examples to train from')
+        _examples, x, y, skipped = self._stored_inputs(self.preprocessing)
         recipe = recipe_for(self.architecture)
         recipe.seed = self.seed
         if self.epochs > 0:
@@ -224,7 +275,35 @@ class RetrainEngine:
             result = train_default(x, y, recipe, holdout=self.holdout, progress=progress)
         metrics = dict(result.metrics, skipped=skipped, mode='full')
         result.model.preprocessing = self.preprocessing
-        return self._finish('full', result.model, metrics, len(y), start)
+        outcome = self._finish('full', result.model, metrics, len(y), start)
+        self.base = self.current
+        return outcome
+
+    def _consolidate(self, _arg):
+        start = time.perf_counter()
+        if self.base is None:
+            raise RetrainError('no model to consolidate: run a FULL retrain first')
+        model, info = self.base
+        _examples, x, y, skipped = self._stored_inputs(preprocessing_of(model))
+        recipe = recipe_for(info.architecture)
+        # A seed of its own for each store size.
+        recipe.seed = self.seed + len(y)
+
+        def progress(epoch, epochs, loss):
+            if self._cancel.is_set():
+                raise Cancelled(f'consolidation cancelled by a newer request after epoch '
+                                f'{epoch} of {epochs}')
+        result = finetune(model, x, y, recipe, self.consolidate_epochs,
+                          self.consolidate_lr_scale, progress)
+        if self._cancel.is_set():  # asked during the temperature refit
+            raise Cancelled('consolidation cancelled by a newer request after its last epoch')
+        metrics = dict(evaluate(result.model, x, y), **result.metrics, mode='consolidate',
+                       base_version=info.version, skipped=skipped,
+                       evaluated_on='stored examples (seen in training, not held out)')
+        outcome = self._finish('consolidate', result.model, metrics, len(y), start,
+                               info.architecture)
+        self.base = self.current
+        return outcome
 
     def _adapt(self, newest):
         start = time.perf_counter()
