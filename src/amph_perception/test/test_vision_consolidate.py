@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from amph_perception.vision import synthetic, trainer
+from amph_perception.vision import retrain, synthetic, trainer
 from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import model_from_bytes
 from amph_perception.vision.retrain import Cancelled, RetrainEngine, RetrainError
@@ -78,7 +78,8 @@ def _hold_in_fit(monkeypatch):
     return started, release
 
 
-def test_a_fast_adaptation_cancels_a_running_consolidation_and_runs(tmp_path, monkeypatch):
+def test_a_fast_adaptation_runs_at_once_and_outdates_a_running_consolidation(
+        tmp_path, monkeypatch):
     store, engine = _engine(tmp_path, consolidate_epochs=5)
     engine.full()
     synthetic.write_dataset(store, 3, 2, ('025_mug',))
@@ -93,23 +94,23 @@ def test_a_fast_adaptation_cancels_a_running_consolidation_and_runs(tmp_path, mo
     worker = threading.Thread(target=consolidate)
     worker.start()
     assert started.wait(30)
-    # A second consolidation is refused; a fast adaptation asks it to stop and waits.
-    with pytest.raises(RetrainError, match='already running'):
+    # A second consolidation waits for the first (here: too short a wait, so refused).
+    monkeypatch.setattr(retrain, 'CANCEL_WAIT_S', 0.2)
+    with pytest.raises(RetrainError, match='still running'):
         engine.consolidate()
-    adapting = threading.Thread(target=lambda: result.update(adapt=engine.adapt()))
-    adapting.start()
-    while not engine._cancel.is_set() and adapting.is_alive():
-        adapting.join(0.01)
+    # A fast adaptation does not wait for the consolidation held in its first epoch.
+    out = engine.adapt()
+    assert out.version == 'v0002-adapt' and worker.is_alive()
     release.set()
     worker.join(60)
-    adapting.join(60)
     assert isinstance(result.get('error'), Cancelled)
     assert 'after epoch 1 of 5' in str(result['error'])
     assert 'out' not in result
-    assert result['adapt'].version == 'v0002-adapt'
     assert engine.current[1].version == 'v0002-adapt' and engine.base[1].version == 'v0001-full'
-    assert [v for v in engine.versions.versions()] == ['v0001-full', 'v0002-adapt']
-    assert not engine._consolidating and not engine._cancel.is_set()
+    assert engine.versions.versions() == ['v0001-full', 'v0002-adapt']
+    # The next consolidation starts from the base and publishes.
+    monkeypatch.setattr(retrain, 'CANCEL_WAIT_S', 60.0)
+    assert engine.consolidate().version == 'v0003-consolidate'
 
 
 def test_a_full_retrain_is_refused_while_another_full_retrain_runs(tmp_path, monkeypatch):
@@ -118,7 +119,7 @@ def test_a_full_retrain_is_refused_while_another_full_retrain_runs(tmp_path, mon
     worker = threading.Thread(target=engine.full)
     worker.start()
     assert started.wait(30)
-    engine.cancel()  # nothing to cancel: a full retrain is not a consolidation
+    engine.cancel()  # stops consolidations only
     with pytest.raises(RetrainError, match='already running'):
         engine.adapt()
     release.set()

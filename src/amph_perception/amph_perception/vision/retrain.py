@@ -4,7 +4,8 @@ The engine owns the current model; a failed training leaves it untouched and rai
 RetrainError with a one-line reason. Consolidation trains the base model (the last full
 retrain or consolidation) further, every layer, on every stored example (trainer.finetune):
 the slow step that follows fast adaptation in the background. A full retrain or a fast
-adaptation asked for while a consolidation runs cancels it and runs at once.
+adaptation never waits for a consolidation: it runs at once, and a consolidation that began
+before it stops at its next epoch and publishes nothing.
 """
 
 from dataclasses import dataclass
@@ -37,8 +38,8 @@ KEEP_INPUTS = 300
 #: folds of the training pool and confirmed once on held-out views (README, Vision).
 CONSOLIDATE_EPOCHS = 12
 CONSOLIDATE_LR_SCALE = 0.3
-#: How long a full retrain or fast adaptation waits for a consolidation it cancelled to stop
-#: (it stops at its next epoch; the temperature refit after the last epoch is not cut short).
+#: How long a consolidation waits for one before it, which a newer request cancelled, to stop
+#: (at its next epoch; its loading of the inputs and its temperature refit are not cut short).
 CANCEL_WAIT_S = 60.0
 
 
@@ -143,9 +144,12 @@ class RetrainEngine:
         self._features_of = None
         self.keep_inputs = int(keep_inputs)
         self._kept = {}  # (PNG, preprocessing) -> input, of what the last adaptation read
-        self._busy = threading.Lock()  # held by a training
-        self._consolidating = False  # the training holding _busy is a consolidation
-        self._cancel = threading.Event()  # asks a running consolidation to stop
+        self._busy = threading.Lock()  # held by a full retrain or fast adaptation
+        self._consolidation = threading.Lock()  # held by a consolidation
+        # Bumped (under _commit) by each full retrain or fast adaptation as it starts: a
+        # consolidation that began at another generation is outdated and publishes nothing.
+        self._generation = 0
+        self._commit = threading.RLock()  # held while a model becomes the current one
         self._data = threading.Lock()  # held while the store is read or _features filled
 
     def load_current(self, data):
@@ -222,35 +226,40 @@ class RetrainEngine:
     def consolidate(self):
         """Train the base model further on every stored example; return an Outcome.
 
-        Raises Cancelled if a full retrain or fast adaptation asked meanwhile, and
-        RetrainError if another training is running.
+        Raises Cancelled if a full retrain or fast adaptation started meanwhile (or cancel()
+        was called), and RetrainError if a consolidation before it does not end within
+        CANCEL_WAIT_S.
         """
-        return self._guarded(self._consolidate, None, consolidation=True)
+        if not self._consolidation.acquire(timeout=CANCEL_WAIT_S):
+            raise RetrainError('a consolidation is still running')
+        try:
+            return self._mapped(self._consolidate, self._generation)
+        finally:
+            self._consolidation.release()
 
     def cancel(self):
-        """Ask a running consolidation to stop at its next epoch (nothing else stops)."""
-        if self._consolidating:
-            self._cancel.set()
+        """Make a running consolidation stop at its next epoch and publish nothing."""
+        with self._commit:
+            self._generation += 1
 
-    def _guarded(self, fn, arg, consolidation=False):
+    def _guarded(self, fn, arg):
         if not self._busy.acquire(blocking=False):
-            # A consolidation gives way to a request that comes after it; nothing else does.
-            if consolidation or not self._consolidating:
-                raise RetrainError('a training is already running')
-            self._cancel.set()
-            if not self._busy.acquire(timeout=CANCEL_WAIT_S):
-                raise RetrainError('a consolidation did not stop in time')
-        self._consolidating = consolidation
-        self._cancel.clear()
+            raise RetrainError('a training is already running')
+        try:
+            self.cancel()  # a consolidation that began before this is outdated
+            return self._mapped(fn, arg)
+        finally:
+            self._busy.release()
+
+    @staticmethod
+    def _mapped(fn, arg):
+        """Return fn(arg); a library's failure becomes a one-line RetrainError."""
         try:
             return fn(arg)
         except RetrainError:
             raise
         except (ValueError, RuntimeError, OSError, MemoryError) as exc:
             raise RetrainError(f'{type(exc).__name__}: {exc}') from None
-        finally:
-            self._consolidating = False
-            self._busy.release()
 
     def _stored_inputs(self, method):
         """Return (readable stored examples, their inputs by `method`, labels, unreadable)."""
@@ -275,34 +284,37 @@ class RetrainEngine:
             result = train_default(x, y, recipe, holdout=self.holdout, progress=progress)
         metrics = dict(result.metrics, skipped=skipped, mode='full')
         result.model.preprocessing = self.preprocessing
-        outcome = self._finish('full', result.model, metrics, len(y), start)
-        self.base = self.current
+        with self._commit:
+            outcome = self._finish('full', result.model, metrics, len(y), start)
+            self.base = self.current
         return outcome
 
-    def _consolidate(self, _arg):
+    def _consolidate(self, generation):
         start = time.perf_counter()
         if self.base is None:
             raise RetrainError('no model to consolidate: run a FULL retrain first')
         model, info = self.base
+
+        def check(when):
+            if self._generation != generation:
+                raise Cancelled(f'consolidation cancelled by a newer request {when}')
         _examples, x, y, skipped = self._stored_inputs(preprocessing_of(model))
         recipe = recipe_for(info.architecture)
         # A seed of its own for each store size.
         recipe.seed = self.seed + len(y)
 
-        def progress(epoch, epochs, loss):
-            if self._cancel.is_set():
-                raise Cancelled(f'consolidation cancelled by a newer request after epoch '
-                                f'{epoch} of {epochs}')
+        check('before its first epoch')
         result = finetune(model, x, y, recipe, self.consolidate_epochs,
-                          self.consolidate_lr_scale, progress)
-        if self._cancel.is_set():  # asked during the temperature refit
-            raise Cancelled('consolidation cancelled by a newer request after its last epoch')
+                          self.consolidate_lr_scale,
+                          lambda epoch, epochs, loss: check(f'after epoch {epoch} of {epochs}'))
         metrics = dict(evaluate(result.model, x, y), **result.metrics, mode='consolidate',
                        base_version=info.version, skipped=skipped,
                        evaluated_on='stored examples (seen in training, not held out)')
-        outcome = self._finish('consolidate', result.model, metrics, len(y), start,
-                               info.architecture)
-        self.base = self.current
+        with self._commit:
+            check('after its last epoch')
+            outcome = self._finish('consolidate', result.model, metrics, len(y), start,
+                                   info.architecture)
+            self.base = self.current
         return outcome
 
     def _adapt(self, newest):
@@ -397,6 +409,10 @@ class RetrainEngine:
         return x
 
     def _finish(self, kind, model, metrics, n, start, architecture=None):
+        with self._commit:  # one version number and one current model at a time
+            return self._commit_model(kind, model, metrics, n, start, architecture)
+
+    def _commit_model(self, kind, model, metrics, n, start, architecture):
         arch = architecture or self.architecture
         version = self.versions.next_version(kind)
         duration = time.perf_counter() - start
