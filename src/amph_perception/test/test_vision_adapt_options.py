@@ -10,7 +10,6 @@ import torch
 
 from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic, trainer
 from amph_perception.vision.models import build_model
-from amph_perception.vision.preprocess import preprocess_batch
 from amph_perception.vision.trainer import (adapt, AdaptRecipe, evaluate, logit_adjustment,
                                             Recipe, train_default)
 
@@ -18,9 +17,7 @@ torch.set_num_threads(1)
 
 
 def _data(objects, per_object, seed):
-    images, names = synthetic.make_set(per_object, seed, objects, size=(80, 60))
-    y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[n]) for n in names])
-    return preprocess_batch(images), y
+    return synthetic.make_inputs(per_object, seed, objects)[:2]
 
 
 @pytest.fixture(scope='module')

@@ -2,22 +2,18 @@
 
 import copy
 
-from amph_common import GRASPS
 import numpy as np
 import pytest
 import torch
 
-from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic, trainer
-from amph_perception.vision.preprocess import preprocess_batch
+from amph_perception.vision import synthetic, trainer
 from amph_perception.vision.trainer import evaluate, finetune, fit, Recipe, train_default
 
 torch.set_num_threads(1)
 
 
 def _data(objects, per_object, seed):
-    images, names = synthetic.make_set(per_object, seed, objects, size=(80, 60))
-    y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[n]) for n in names])
-    return preprocess_batch(images), y
+    return synthetic.make_inputs(per_object, seed, objects)[:2]
 
 
 @pytest.fixture(scope='module')

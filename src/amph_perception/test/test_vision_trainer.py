@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from amph_perception.vision import PAPER_OBJECT_GRASPS, synthetic, trainer
+from amph_perception.vision import synthetic, trainer
 from amph_perception.vision.dataset import DatasetStore
 from amph_perception.vision.model_io import model_from_bytes, preprocessing_of
 from amph_perception.vision.preprocess import preprocess_batch
@@ -22,9 +22,7 @@ SMALL = (80, 60)
 
 
 def _data(objects, per_object, seed):
-    images, names = synthetic.make_set(per_object, seed, objects, size=SMALL)
-    y = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[n]) for n in names])
-    return preprocess_batch(images), y, np.array(names)
+    return synthetic.make_inputs(per_object, seed, objects)
 
 
 def test_stratified_split_keeps_class_proportions():

@@ -76,6 +76,15 @@ def make_set(per_object, seed, objects=OBJECTS, size=(160, 120)):
     return images, names
 
 
+def make_inputs(per_object, seed, objects=OBJECTS, size=(80, 60)):
+    """Return make_set's images as network inputs, their grasps' indices and object names."""
+    from amph_common import GRASPS
+    from amph_perception.vision.preprocess import preprocess_batch
+    images, names = make_set(per_object, seed, objects, size)
+    labels = np.array([GRASPS.index(PAPER_OBJECT_GRASPS[n]) for n in names])
+    return preprocess_batch(images), labels, np.array(names)
+
+
 def write_dataset(store, per_object, seed, objects=OBJECTS):
     """Write a synthetic dataset through a DatasetStore (sidecars carry the object)."""
     images, names = make_set(per_object, seed, objects)
