@@ -58,6 +58,19 @@ def ros_domain():
                 os.environ[key] = value
 
 
+@contextlib.contextmanager
+def ros_context():
+    """Yield an rclpy Context of its own, initialised, and shut it down after the block."""
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
 def wait_until(condition, timeout, period=0.01):
     """Poll `condition()` until it is truthy or `timeout` seconds pass; return its last value.
 

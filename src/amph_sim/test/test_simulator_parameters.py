@@ -2,9 +2,8 @@
 
 import math
 
+from amph_common.testing import ros_context
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from amph_sim.simulator_node import SimulatorNode
@@ -12,10 +11,8 @@ from amph_sim.simulator_node import SimulatorNode
 
 @pytest.fixture
 def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
+    with ros_context() as ctx:
+        yield ctx
 
 
 @pytest.mark.parametrize('name, value, needle', [
