@@ -126,3 +126,20 @@ def test_a_full_retrain_is_refused_while_another_full_retrain_runs(tmp_path, mon
     worker.join(60)
     assert engine.current[1].version == 'v0001-full'
     assert np.isfinite(engine.current[1].metrics['accuracy'])
+
+
+def test_a_consolidation_outdated_while_it_loads_stops_there(tmp_path, monkeypatch):
+    _store, engine = _engine(tmp_path)
+    engine.full()
+    real_preprocess, seen = retrain.preprocess, []
+
+    def preprocess(image, method):
+        seen.append(1)
+        if len(seen) == 3:
+            engine.cancel()  # as a fast adaptation starting now does
+        return real_preprocess(image, method)
+    monkeypatch.setattr(retrain, 'preprocess', preprocess)
+    with pytest.raises(Cancelled, match='while it loaded the examples'):
+        engine.consolidate()
+    assert len(seen) == 3  # not all 12 stored examples
+    assert engine.current[1].version == 'v0001-full'

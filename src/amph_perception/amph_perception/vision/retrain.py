@@ -64,15 +64,18 @@ class Outcome:
     duration_s: float
 
 
-def load_inputs(examples, method):
+def load_inputs(examples, method, check=None):
     """Load and preprocess `examples` by `method`: (the readable ones, their inputs, skipped).
 
     The inputs are (N, C, 60, 80) float32 (115 kB each for 6 channels), filled one image at
     a time, so no decoded image is kept beside them; `skipped` counts the unreadable ones.
+    `check`, if given, is called before each image (it may raise to stop the loading).
     """
     x = np.empty((len(examples), channels_of(method), HEIGHT, WIDTH), np.float32)
     kept, skipped = [], 0
     for ex in examples:
+        if check is not None:
+            check()
         try:
             image = ex.image()
         except ValueError:
@@ -157,9 +160,9 @@ class RetrainEngine:
         self.current = self.base = model_from_bytes(data)
         return self.current[1]
 
-    def _inputs(self, examples, method):
+    def _inputs(self, examples, method, check=None):
         """Return the inputs of `examples` by `method`: (readable examples, x, y, skipped)."""
-        kept, x, skipped = load_inputs(examples, method)
+        kept, x, skipped = load_inputs(examples, method, check)
         y = np.array([GRASPS.index(e.grasp) for e in kept], np.int64)
         return kept, x, y, skipped
 
@@ -261,10 +264,15 @@ class RetrainEngine:
         except (ValueError, RuntimeError, OSError, MemoryError) as exc:
             raise RetrainError(f'{type(exc).__name__}: {exc}') from None
 
-    def _stored_inputs(self, method):
-        """Return (readable stored examples, their inputs by `method`, labels, unreadable)."""
+    def _stored_inputs(self, method, check=None):
+        """Return (readable stored examples, their inputs by `method`, labels, unreadable).
+
+        Only the listing holds the data lock (a stored example's files never change), so a
+        fast adaptation's embedding does not wait for the loading; `check` as load_inputs.
+        """
         with self._data:
-            examples, x, y, skipped = self._inputs(self.store.examples(), method)
+            stored = self.store.examples()
+        examples, x, y, skipped = self._inputs(stored, method, check)
         if len(y) == 0:
             raise RetrainError('no stored examples to train from')
         return examples, x, y, skipped
@@ -295,10 +303,10 @@ class RetrainEngine:
             raise RetrainError('no model to consolidate: run a FULL retrain first')
         model, info = self.base
 
-        def check(when):
+        def check(when='while it loaded the examples'):
             if self._generation != generation:
                 raise Cancelled(f'consolidation cancelled by a newer request {when}')
-        _examples, x, y, skipped = self._stored_inputs(preprocessing_of(model))
+        _examples, x, y, skipped = self._stored_inputs(preprocessing_of(model), check)
         recipe = recipe_for(info.architecture)
         # A seed of its own for each store size.
         recipe.seed = self.seed + len(y)
