@@ -19,10 +19,14 @@ out/render2 and out/render hold versions 2 and 1. A training and a held-out fold
 1. the six known objects' training views (render_dataset seed 1) are labelled, and
    /trainer/retrain FULL trains the first model;
 2. banana views are labelled 20 at a time, each batch followed by /trainer/retrain ADAPT
-   (newest 20);
-3. after the first model and after every adaptation, the held-out views (seed 2) of all
-   seven objects are played to the classifier node and its /grasp/prediction is scored:
-   mean probability of the object's grasp and the correct-grasp rate, per object.
+   (newest 20) and then CONSOLIDATE (the consolidation the trainer node runs in the
+   background after each ADAPT by default; asked for here, with the background one off, so
+   that each model is scored whole before the next replaces it);
+3. after the first model and after every adaptation and consolidation, the held-out views
+   (seed 2) of all seven objects are played to the classifier node and its
+   /grasp/prediction is scored: mean probability of the object's grasp and the
+   correct-grasp rate, per object. A step's figures are its consolidated model's; its
+   adapted model's are under 'adapted'.
 
 Each model is waited for on /grasp/model and only predictions made by it are counted.
 Prints a table, writes out/bench/exp3_adaptation.json and docs/img/exp3_adaptation.png.
@@ -241,7 +245,8 @@ def run(args):
         'dataset_recorder': {'dataset_dir': dirs['recorder']},
         'trainer_node': {'dataset_dir': dirs['trainer_data'],
                          'models_dir': dirs['trainer_models'], 'holdout': 0.0,
-                         'architecture': args.arch, 'adapt_newest': args.step},
+                         'architecture': args.arch, 'adapt_newest': args.step,
+                         'consolidate_after_adapt': False},
         'example_collector': {'buffer_frames': 120}})
     for k, folder in cam.items():
         entries.append(NodeEntry(f'camera_{k}', 'amph_perception', 'camera_node',
@@ -324,9 +329,14 @@ def run(args):
             total += len(chunk)
             t_label = show_and_label('banana', chunk, total)
             res = wearer.call_retrain(wearer.Retrain.Request.ADAPT, newest=args.step)
-            per, t_eval = evaluate(res.version)
-            result['steps'].append({'new_examples': (k + 1) * args.step, 'version': res.version,
+            adapted, t_adapted = evaluate(res.version)
+            cons = wearer.call_retrain(wearer.Retrain.Request.CONSOLIDATE)
+            per, t_eval = evaluate(cons.version)
+            result['steps'].append({'new_examples': (k + 1) * args.step, 'version': cons.version,
                                     'objects': per, 'train_s': round(res.duration_s, 2),
+                                    'consolidate_s': round(cons.duration_s, 2),
+                                    'adapted': {'version': res.version, 'objects': adapted,
+                                                'eval_s': round(t_adapted, 1)},
                                     'label_s': round(t_label, 1), 'eval_s': round(t_eval, 1)})
             print_step(result['steps'][-1])
         with wearer.lock:
