@@ -19,7 +19,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from amph_perception.vision.collector import ExampleCollector
-from amph_perception.vision.ros_convert import example_qos, stamp_ns
+from amph_perception.vision.ros_convert import example_qos, msg_to_rgb, stamp_ns
 
 
 class ExampleCollectorNode(Node):
@@ -42,6 +42,7 @@ class ExampleCollectorNode(Node):
         self.core = ExampleCollector(capacity, window, tolerance)
         self.object_name = ''
         self.sent = 0
+        self.rejected = 0  # camera frames not buffered: not an image a store takes
         reliable = QoSProfile(depth=10)
         self.pub = self.create_publisher(GraspExample, '/grasp/example', example_qos(depth))
         self.create_subscription(Image, '/camera/image_raw', self._on_image,
@@ -58,6 +59,14 @@ class ExampleCollectorNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _on_image(self, msg):
+        # A frame no store would take (an unsupported encoding or size) is not buffered, so
+        # a label never pairs with it and is lost at the recorder.
+        try:
+            msg_to_rgb(msg)
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f'ignoring image: {exc}', throttle_duration_sec=5.0)
+            return
         self.core.add_frame(stamp_ns(msg.header.stamp), (msg, self.object_name))
 
     def _on_prediction(self, msg):

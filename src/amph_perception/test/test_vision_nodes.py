@@ -147,6 +147,8 @@ def test_collector_labels_the_decision_frame(ros):
     assert wait_for(lambda: node.object_name == '062_dice')
     assert wait_for(lambda: img_pub.get_subscription_count() >= 1
                     and label_pub.get_subscription_count() >= 1)
+    img_pub.publish(_frame(9, encoding='16UC1'))   # no store takes it: not buffered
+    assert wait_for(lambda: node.rejected == 1)
     for i in range(3):
         img_pub.publish(_frame(i, value=10 * i))
     assert wait_for(lambda: len(node.core._frames) == 3)
