@@ -190,7 +190,7 @@ def test_constants_follow_the_vocabulary():
     assert _int_constants(HandCommand) == {a.upper(): i for i, a in enumerate(ACTIONS)}
     assert _int_constants(Gesture) == {g.upper(): i for i, g in enumerate(GESTURES)}
     assert len(GraspPrediction().posteriors) == len(GRASPS)
-    assert _int_constants(Retrain.Request) == {'FULL': 0, 'ADAPT': 1}
+    assert _int_constants(Retrain.Request) == {'FULL': 0, 'ADAPT': 1, 'CONSOLIDATE': 2}
     states = {k: getattr(HandStatus, k) for k in dir(HandStatus)
               if k.isupper() and isinstance(getattr(HandStatus, k), str)}
     assert states == {k: k.lower() for k in ('OPEN', 'GRASPING', 'HOLDING', 'OPENING',
