@@ -64,6 +64,8 @@ def run(args):
     from amph_perception.vision.preprocess import preprocess_batch
     from amph_perception.vision.trainer import recipe_for, train_default, train_paper
 
+    if args.threads < 0:
+        raise _CliError('--threads must be >= 0 (0 = torch\'s default)')
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     if args.epochs is not None and args.epochs < 1:

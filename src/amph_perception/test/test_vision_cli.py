@@ -72,6 +72,7 @@ def test_paper_protocol_text_output(dataset, tmp_path, capsys):
 @pytest.mark.parametrize('argv,word', [
     (['--data', '/nonexistent', '--out', '/tmp/x.pt'], 'does not exist'),
     (['--data', '{empty}', '--out', '/tmp/x.pt'], 'no readable examples'),
+    (['--data', '{empty}', '--out', '/tmp/x.pt', '--threads', '-2'], '--threads must be'),
 ])
 def test_train_bad_input_one_line(argv, word, tmp_path, capsys):
     argv = [a.replace('{empty}', str(tmp_path)) for a in argv]
