@@ -213,7 +213,7 @@ class TrainerNode(Node):
             self.get_logger().info(f'consolidation: {message}')
 
     def destroy_node(self):
-        """Stop a background consolidation (at its next epoch) before the node goes."""
+        """Stop a background consolidation (at its next image or epoch) before the node goes."""
         worker = self._consolidation
         if worker is not None and worker.is_alive():
             self.engine.cancel()

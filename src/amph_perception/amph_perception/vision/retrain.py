@@ -241,7 +241,7 @@ class RetrainEngine:
             self._consolidation.release()
 
     def cancel(self):
-        """Make a running consolidation stop at its next epoch and publish nothing."""
+        """Make a running consolidation stop at its next image or epoch and publish nothing."""
         with self._commit:
             self._generation += 1
 
