@@ -33,6 +33,7 @@ from amph_perception.vision.retrain import (CANCEL_WAIT_S, Cancelled, CONSOLIDAT
                                             CONSOLIDATE_LR_SCALE, KEEP_INPUTS, RetrainEngine,
                                             RetrainError)
 from amph_perception.vision.ros_convert import example_qos, ExampleIntake, log_intake
+from amph_perception.vision.trainer import check_finetune
 from amph_perception.vision.versions import ModelVersions
 
 MODEL_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -102,15 +103,15 @@ class TrainerNode(Node):
                                     'using shapes')
             init = 'shapes'
         try:
-            self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout,
-                                        newest, preprocessing=preprocessing, init=init,
-                                        consolidate_epochs=consolidate_epochs,
-                                        consolidate_lr_scale=consolidate_lr_scale)
+            check_finetune(consolidate_epochs, consolidate_lr_scale)
         except ValueError as exc:
             self.get_logger().error(f'{exc}; using {CONSOLIDATE_EPOCHS} epochs at '
                                     f'{CONSOLIDATE_LR_SCALE}')
-            self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout,
-                                        newest, preprocessing=preprocessing, init=init)
+            consolidate_epochs, consolidate_lr_scale = CONSOLIDATE_EPOCHS, CONSOLIDATE_LR_SCALE
+        self.engine = RetrainEngine(self.store, self.versions, arch, epochs, holdout, newest,
+                                    preprocessing=preprocessing, init=init,
+                                    consolidate_epochs=consolidate_epochs,
+                                    consolidate_lr_scale=consolidate_lr_scale)
         self._consolidation = None  # the background consolidation's thread
         self.intake = ExampleIntake(self.store)
         self.model_pub = self.create_publisher(GraspModel, '/grasp/model', MODEL_QOS)

@@ -292,10 +292,7 @@ class RetrainEngine:
             result = train_default(x, y, recipe, holdout=self.holdout, progress=progress)
         metrics = dict(result.metrics, skipped=skipped, mode='full')
         result.model.preprocessing = self.preprocessing
-        with self._commit:
-            outcome = self._finish('full', result.model, metrics, len(y), start)
-            self.base = self.current
-        return outcome
+        return self._finish('full', result.model, metrics, len(y), start, as_base=True)
 
     def _consolidate(self, generation):
         start = time.perf_counter()
@@ -320,10 +317,8 @@ class RetrainEngine:
                        evaluated_on='stored examples (seen in training, not held out)')
         with self._commit:
             check('after its last epoch')
-            outcome = self._finish('consolidate', result.model, metrics, len(y), start,
-                                   info.architecture)
-            self.base = self.current
-        return outcome
+            return self._finish('consolidate', result.model, metrics, len(y), start,
+                                info.architecture, as_base=True)
 
     def _adapt(self, newest):
         start = time.perf_counter()
@@ -416,19 +411,19 @@ class RetrainEngine:
             read[examples[i].png, method] = row
         return x
 
-    def _finish(self, kind, model, metrics, n, start, architecture=None):
+    def _finish(self, kind, model, metrics, n, start, architecture=None, as_base=False):
+        """Save `model` as the next version and make it current (and the base if `as_base`)."""
         with self._commit:  # one version number and one current model at a time
-            return self._commit_model(kind, model, metrics, n, start, architecture)
-
-    def _commit_model(self, kind, model, metrics, n, start, architecture):
-        arch = architecture or self.architecture
-        version = self.versions.next_version(kind)
-        duration = time.perf_counter() - start
-        metrics['duration_s'] = duration
-        info = ModelInfo(arch, version, tuple(GRASPS), metrics,
-                         preprocessing=preprocessing_of(model))
-        data = model_to_bytes(model, info)
-        self.versions.save(version, data)
-        self.current = (model, info)
-        return Outcome(version, arch, data, list(metrics['per_class_accuracy']), n, metrics,
-                       duration)
+            arch = architecture or self.architecture
+            version = self.versions.next_version(kind)
+            duration = time.perf_counter() - start
+            metrics['duration_s'] = duration
+            info = ModelInfo(arch, version, tuple(GRASPS), metrics,
+                             preprocessing=preprocessing_of(model))
+            data = model_to_bytes(model, info)
+            self.versions.save(version, data)
+            self.current = (model, info)
+            if as_base:
+                self.base = self.current
+            return Outcome(version, arch, data, list(metrics['per_class_accuracy']), n, metrics,
+                           duration)
